@@ -7,6 +7,7 @@ import scipy.signal
 from rail_features.bispectrum import bispectrum
 from rail_features.corrugation import (
     FEA1_NAMES,
+    amplitude_at,
     CorrugationIndices,
     bispectral_features,
     corrugation_indices,
@@ -75,14 +76,15 @@ def test_wavelength_of_corrugation_like_signal_within_one_percent(speed_kmh, wav
 def test_fea1_names_and_layout():
     x, speed_mps, _ = _corrugation_like(300.0, 0.14, n=4096)
     names, values = fea1(x, FS_HZ, speed_mps, trials=20, noise_std=0.2, seed=3)
-    assert names == ["speed_mps", "wavelength_m"] + [f"H{k}" for k in range(1, 10)]
+    assert names == ["speed_mps", "wavelength_m"] + [f"H{k}" for k in range(1, 10)] + ["amplitude_mps2"]
     assert tuple(names) == FEA1_NAMES
-    assert values.shape == (11,)
+    assert values.shape == (12,)
     assert np.all(np.isfinite(values))
     ind = corrugation_indices(x, FS_HZ, speed_mps, trials=20, noise_std=0.2, seed=3)
     assert values[0] == speed_mps
     assert values[1] == ind.wavelength_m
-    np.testing.assert_array_equal(values[2:], ind.h)
+    np.testing.assert_array_equal(values[2:11], ind.h)
+    assert values[11] == ind.amplitude_mps2 == amplitude_at(x, FS_HZ, ind.main_frequency_hz)
     np.testing.assert_array_equal(ind.h, bispectral_features(bispectrum(ind.high_frequency_signal, FS_HZ, scaling="dft")))
 
 
@@ -225,3 +227,30 @@ def test_dci_grows_monotonically_with_simulated_corrugation_depth():
         assert ind.wavelength_m == pytest.approx(0.13, rel=0.0025)  # seed 000: error under 0.25 %
         dci.append(ind.dci)
     assert dci[0] < dci[1] < dci[2]
+
+
+@pytest.mark.parametrize("freq_hz, amp, phase", [(641.03, 2.5, 0.3), (123.4, 0.01, 2.0), (3001.7, 7.0, -1.0)])
+def test_amplitude_at_recovers_a_sinusoid_off_the_fft_grid(freq_hz, amp, phase):
+    t = np.arange(3000) / FS_HZ
+    x = amp * np.sin(2 * np.pi * freq_hz * t + phase) + 4.0  # an offset does not count
+    assert amplitude_at(x, FS_HZ, freq_hz) == pytest.approx(amp, rel=1e-3)
+
+
+def test_amplitude_at_separates_two_tones_and_rejects_bad_frequency():
+    t = np.arange(4000) / FS_HZ
+    x = 1.0 * np.sin(2 * np.pi * 600.0 * t) + 3.0 * np.sin(2 * np.pi * 900.0 * t)
+    assert amplitude_at(x, FS_HZ, 600.0) == pytest.approx(1.0, rel=1e-3)
+    assert amplitude_at(x, FS_HZ, 900.0) == pytest.approx(3.0, rel=1e-3)
+    with pytest.raises(ValueError, match="frequency_hz"):
+        amplitude_at(x, FS_HZ, 0.6 * FS_HZ)
+
+
+def test_amplitude_of_corrugation_like_signal_is_proportional_to_depth():
+    """The feature the corrugation gain turns into a depth: the tone's amplitude, linear in the
+    depth even under a response 3x larger than the tone (the 20 % modulation averages out)."""
+    amps = []
+    for depth in (0.5, 1.0, 2.0):
+        x, speed_mps, _ = _corrugation_like(300.0, 0.13, depth=depth, seed=5)
+        amps.append(corrugation_indices(x, FS_HZ, speed_mps, seed=0).amplitude_mps2)
+    assert amps[1] == pytest.approx(1.0, rel=0.1)
+    assert amps[2] / amps[0] == pytest.approx(4.0, rel=0.1)

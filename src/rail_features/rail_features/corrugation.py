@@ -20,6 +20,13 @@ Pipeline (Fig. 7 of seed 000):
 5. **Bispectrum** of the reconstruction by the direct method
    (:func:`rail_features.bispectrum.bispectrum`) and **H1..H9** (Table 6) on its magnitude;
    **DCI** (Eq. 14).
+6. **Amplitude at the main frequency** (an addition of this project, not of seed 000):
+   the sinusoid amplitude of the measured window at ``f_m`` (:func:`amplitude_at`, the
+   Hann-windowed DTFT evaluated exactly at ``f_m`` and scaled so that a pure sinusoid of
+   amplitude ``A`` gives ``A``). For a linear wheel-rail system the axle-box acceleration at
+   the corrugation passing frequency is ``depth x |H(V, f)|``, so this one number carries the
+   depth once the vehicle's receptance ``H`` is known (``rail_detect.corrugation_gain``),
+   whereas H1..H9 mix it with the window's other content.
 
 Table 6 as implemented, on ``|B(i, j)|`` for bins ``i, j = 1..Q`` (the DC row and column
 are dropped, ``i`` is the bin number, natural logarithms, ``log`` of a magnitude is floored
@@ -63,6 +70,7 @@ from rail_features.validation import check_positive, check_rate, check_signal
 __all__ = [
     "FEA1_NAMES",
     "CorrugationIndices",
+    "amplitude_at",
     "ImfScreening",
     "bispectral_features",
     "corrugation_indices",
@@ -72,7 +80,9 @@ __all__ = [
     "screen_imfs",
 ]
 
-FEA1_NAMES: tuple[str, ...] = ("speed_mps", "wavelength_m") + tuple(f"H{k}" for k in range(1, 10))
+FEA1_NAMES: tuple[str, ...] = ("speed_mps", "wavelength_m") + tuple(f"H{k}" for k in range(1, 10)) + (
+    "amplitude_mps2",
+)
 _LOG_FLOOR = 1e-300
 _MIN_SAMPLES = 64
 
@@ -132,6 +142,38 @@ def main_frequency(x: np.ndarray, fs_hz: float, band_hz: tuple[float, float] | N
         delta = 0.5 * (a - c) / denom if denom < 0 else 0.0
         return float((k + delta) * fs_hz / n_pad)
     return float(freqs[k])
+
+
+def amplitude_at(x: np.ndarray, fs_hz: float, frequency_hz: float) -> float:
+    """Amplitude of the sinusoidal component of ``x`` at one frequency (signal unit).
+
+    The Hann-windowed DTFT of the mean-removed signal evaluated at ``frequency_hz`` (not at the
+    nearest FFT bin, so there is no scalloping loss), times ``2 / sum(window)``: a sinusoid
+    ``A sin(2 pi f t + phi)`` whose frequency is at least a few cycles per record from 0 and
+    Nyquist gives ``A`` (to within its leakage onto itself, < 1e-3 relative for >= 4 cycles).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        Finite real signal, n >= 8.
+    fs_hz : float
+        Sampling rate (Hz).
+    frequency_hz : float
+        In (0, fs/2) Hz.
+
+    Returns
+    -------
+    float
+        Amplitude (unit of ``x``).
+    """
+    arr = _check_signal(x, "x", min_length=8)
+    fs_hz = check_rate(fs_hz, "fs_hz")
+    f = float(frequency_hz)
+    if not (0.0 < f < 0.5 * fs_hz):
+        raise ValueError(f"frequency_hz must be in (0, {0.5 * fs_hz:g}) Hz, got {frequency_hz}")
+    w = np.hanning(arr.size)
+    phase = np.exp(-2j * np.pi * f / fs_hz * np.arange(arr.size))
+    return float(2.0 * np.abs(np.dot((arr - arr.mean()) * w, phase)) / w.sum())
 
 
 @dataclass(frozen=True)
@@ -297,6 +339,9 @@ class CorrugationIndices:
         Eq. 14.
     dci_relative : float or None
         ``sqrt(mean((h / h_ref)^2))`` against a normal-condition reference, else None.
+    amplitude_mps2 : float
+        Amplitude of the measured window at ``main_frequency_hz`` (:func:`amplitude_at`;
+        signal unit, m/s^2 for accelerations).
     screening : ImfScreening
     high_frequency_signal : ndarray, shape (n,)
         Sum of the selected IMFs (signal unit).
@@ -311,6 +356,7 @@ class CorrugationIndices:
     h: np.ndarray
     dci: float
     dci_relative: float | None
+    amplitude_mps2: float
     screening: ImfScreening
     high_frequency_signal: np.ndarray
     eemd_trials: int
@@ -419,6 +465,7 @@ def corrugation_indices(
         h=h,
         dci=depth_characteristic_index(h),
         dci_relative=dci_rel,
+        amplitude_mps2=amplitude_at(sig, fs_hz, f_m),
         screening=screening,
         high_frequency_signal=high,
         eemd_trials=dec.trials,
@@ -427,7 +474,8 @@ def corrugation_indices(
 
 
 def fea1(signal: np.ndarray, fs_hz: float, speed_mps: float, **kwargs) -> tuple[list[str], np.ndarray]:
-    """Feature vector FEA1 = [V, lambda, H1..H9] of one window (seed 000 §4.1).
+    """Feature vector FEA1 = [V, lambda, H1..H9] of one window (seed 000 §4.1), plus the
+    amplitude at the main frequency (this project's addition, see the module docstring).
 
     Parameters
     ----------
@@ -438,10 +486,10 @@ def fea1(signal: np.ndarray, fs_hz: float, speed_mps: float, **kwargs) -> tuple[
 
     Returns
     -------
-    names : list of str, length 11
-        ``['speed_mps', 'wavelength_m', 'H1', ..., 'H9']``.
-    values : ndarray, shape (11,)
+    names : list of str, length 12
+        ``['speed_mps', 'wavelength_m', 'H1', ..., 'H9', 'amplitude_mps2']``.
+    values : ndarray, shape (12,)
     """
     ind = corrugation_indices(signal, fs_hz, speed_mps, **kwargs)
-    values = np.concatenate([[ind.speed_mps, ind.wavelength_m], ind.h])
+    values = np.concatenate([[ind.speed_mps, ind.wavelength_m], ind.h, [ind.amplitude_mps2]])
     return list(FEA1_NAMES), values

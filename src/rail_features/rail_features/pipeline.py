@@ -11,8 +11,9 @@ records; every completed revolution record gives one
 Feature sets (``FeatureConfig.feature_sets``)
 ---------------------------------------------
 ``fea1``
-    Seed 000 §4.1 on the vertical channel: ``FEA1 = [V, lambda, H1..H9]``
-    (:data:`rail_features.corrugation.FEA1_NAMES`), one per corrugation window.
+    Seed 000 §4.1 on the vertical channel: ``FEA1 = [V, lambda, H1..H9]`` and the window's
+    amplitude at the main frequency (:data:`rail_features.corrugation.FEA1_NAMES`), one per
+    corrugation window.
 ``fea2``
     Seed 000 §4.2: ``FEA2 = [V, EIV, T1V..T12V, EIL, T1L..T12L]``
     (:data:`rail_features.support_indices.FEA2_NAMES`), one per support window, only where a
@@ -388,7 +389,8 @@ def corrugation_window_features(config: FeatureConfig, info: _StreamInfo, win: T
     out = []
     if config.wants('fea1'):
         out.append(_vector(info, win, 'fea1', FEA1_NAMES,
-                           np.concatenate([[ind.speed_mps, ind.wavelength_m], ind.h]), end_m))
+                           np.concatenate([[ind.speed_mps, ind.wavelength_m], ind.h,
+                                           [ind.amplitude_mps2]]), end_m))
     if config.wants('indices'):
         hf = ind.high_frequency_signal
         out.append(_vector(info, win, 'indices', CORRUGATION_INDEX_NAMES,
