@@ -49,7 +49,7 @@ def evaluated():
     healthy = HealthyStatistics(np.full(m, 80.0), 2 + rng.random(m), 5 + rng.random(m),
                                 np.full(m, 80.0), 30 + rng.random(m))
     td = TrainingData(f1, f2, healthy, 'c' * 64, 'synthetic', {}, (1.0, 3.0))
-    models, _ = train_stage1(td, [300.0])
+    models, _ = train_stage1(td, [300.0], depth_estimate=False)  # no physical FEA1 here
     return td, models, evaluate_stage1(models, td, None, [300.0])
 
 

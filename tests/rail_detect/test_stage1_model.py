@@ -150,3 +150,94 @@ def test_svm_on_simulated_runs_beats_the_baselines_on_an_unseen_speed(tmp_path):
     assert cm2[normal, normal] / cm2[normal].sum() >= 0.98
     assert cm2[ca, ca] / cm2[ca].sum() >= 0.75
     assert ev.localisation.false_alarms_healthy == 0
+
+
+def _physical_fea1(rng, speeds_kmh, wheelsets=(1, 2, 3, 4)):
+    """FEA1 rows as the corrugation physics shapes them: the amplitude at the main frequency is
+    depth x a wheelset- and frequency-dependent gain; H1..H9 grow with speed (as the simulated
+    ones do), so a level boundary in H moves with speed."""
+    from rail_detect.stage1 import corrugation_level
+    from rail_detect.training_data import WindowTable
+    from rail_features.corrugation import FEA1_NAMES
+    rows, labels, degree, ws, speeds, seeds = [], [], [], [], [], []
+    for v_kmh in speeds_kmh:
+        v = v_kmh / 3.6
+        for seed in (1, 2):
+            for depth in (0.0, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09, 0.10):
+                for lam in (0.12, 0.14):
+                    for w in wheelsets:
+                        lf = np.log(v / lam / 600.0)
+                        g = np.exp(12.0 + 0.2 * (w % 2) + 2.9 * lf - 0.4 * lf ** 2)
+                        amp = 1e-3 * (depth if depth else 0.004) * g * (1 + 0.01 * rng.standard_normal())
+                        h = (np.log(amp) + 2.5 * np.log(v / 80.0)) * np.ones(9) + 0.3 * rng.standard_normal(9)
+                        rows.append(np.r_[v, lam, np.exp(h), amp])
+                        labels.append(corrugation_level(depth) if depth else 0)
+                        degree.append(depth if depth else np.nan)
+                        ws.append(w), speeds.append(v_kmh), seeds.append(seed)
+    n = len(rows)
+    sp = np.asarray(speeds, float)
+    return WindowTable('fea1', tuple(FEA1_NAMES), np.vstack(rows), np.array(labels, dtype=object),
+                       np.asarray(degree), np.arange(n), np.asarray(ws), np.zeros(n),
+                       np.full(n, 20.0), sp / 3.6, sp, np.asarray(seeds), np.ones(n), np.ones(n),
+                       {'DCI': np.ones(n)})
+
+
+def _fea2_table(rng, speeds_kmh):
+    from rail_detect.training_data import WindowTable
+    from rail_features.support_indices import FEA2_NAMES
+    cls = ('normal', 'fastener_looseness', 'ca_mortar_disengagement')
+    rows, labels, speeds, seeds = [], [], [], []
+    for v in speeds_kmh:
+        for seed in (1, 2):
+            for c in cls:
+                for _ in range(10):
+                    rows.append(fea2(c, rng)), labels.append(c), speeds.append(v), seeds.append(seed)
+    n = len(rows)
+    sp = np.asarray(speeds, float)
+    return WindowTable('fea2', tuple(FEA2_NAMES), np.vstack(rows), np.array(labels, dtype=object),
+                       np.full(n, np.nan), np.arange(n), np.arange(n) % 4 + 1, np.zeros(n),
+                       np.full(n, 5.0), sp / 3.6, sp, np.asarray(seeds), np.ones(n), np.ones(n),
+                       {'VDI': np.ones(n), 'LDI': np.ones(n), 'ptp_vertical_mps2': np.ones(n)})
+
+
+def test_depth_estimate_carries_classifier1_to_an_unseen_speed(tmp_path):
+    from rail_detect.stage1_model import train_stage1, with_depth_estimate
+    from rail_detect.training_data import HealthyStatistics, TrainingData
+    rng = np.random.default_rng(3)
+    speeds = (250.0, 275.0, 300.0, 325.0, 350.0)
+    m = 200
+    healthy = HealthyStatistics(np.full(m, 80.0), 2 + rng.random(m), 5 + rng.random(m),
+                                np.full(m, 80.0), 30 + rng.random(m))
+    td = TrainingData(_physical_fea1(rng, speeds), _fea2_table(rng, speeds), healthy, 'd' * 64,
+                      'synthetic', {}, (1.0,))
+    models, split = train_stage1(td, [325.0])
+    assert models.corrugation_gain is not None and models.corrugation_gain.residual_std < 0.02
+    X = models.fea1_input(td.fea1.X[split['fea1']], td.fea1.wheelset[split['fea1']])
+    y = td.fea1.label[split['fea1']].astype(int)
+    assert np.mean(models.classifier1.predict(X) == y) >= 0.98
+    # FEA1 alone: the H-only boundary moves with speed; the depth estimate is what generalises
+    plain, split2 = train_stage1(td, [325.0], depth_estimate=False)
+    Xp = td.fea1.X[split2['fea1']]
+    assert np.mean(plain.classifier1.predict(Xp) == y) < np.mean(models.classifier1.predict(X) == y)
+    # the bundle stores the gain and the input names, and predicts the same after loading
+    models.save(tmp_path / 'b')
+    back = Stage1Models.load(tmp_path / 'b')
+    assert back.corrugation_gain == models.corrugation_gain
+    assert back.classifier1_names[-1] == 'depth_estimate_mm'
+    side = json.loads((tmp_path / 'b' / 'classifier1.joblib.meta.json').read_text())
+    assert side['feature_names'][-2:] == ['amplitude_mps2', 'depth_estimate_mm']
+    np.testing.assert_array_equal(back.classifier1.predict(back.fea1_input(
+        td.fea1.X[split['fea1']], td.fea1.wheelset[split['fea1']])), models.classifier1.predict(X))
+    assert with_depth_estimate(td.fea1, None) is td.fea1
+    # the detector appends the estimate itself; a wheelset the gain never saw is dropped, named
+    from rail_detect.detector import StreamingDetector
+    from rail_msgs_py.codecs import TrackFeatureVector
+    from rail_features.corrugation import FEA1_NAMES
+    det = StreamingDetector(back)
+    row = int(np.flatnonzero(split['fea1'])[0])
+    for w in (td.fea1.wheelset[row], 9):
+        det.on_track_features(TrackFeatureVector(
+            names=tuple(FEA1_NAMES), values=td.fea1.X[row], wheelset=int(w), mileage_start_m=0.0,
+            mileage_end_m=20.0, speed_mps=float(td.fea1.speed_mps[row]), feature_set='fea1'))
+    assert det.windows_seen['fea1'] == 2 and det.windows_rejected == 1
+    assert 'wheelset' in det.last_error and '[9]' in det.last_error

@@ -181,6 +181,8 @@ class StreamingDetector:
                       else (self.models.classifier2, 'fea2'))
         est = clf[-1] if hasattr(clf, 'steps') else clf
         expected = list(getattr(est, 'feature_names_in_', []))
+        if fs == 'fea1' and expected and self.models.corrugation_gain is not None:
+            expected = expected[:-1]  # the depth estimate is computed here, not streamed
         if expected and list(vec.names) != expected:
             self.windows_rejected += 1
             self.last_error = (f'{names} window with features {list(vec.names)[:3]}...: the '
@@ -191,6 +193,13 @@ class StreamingDetector:
             self.windows_rejected += 1
             self.last_error = f'{names} window at {vec.mileage_start_m:.1f} m has NaN/inf'
             return []
+        if fs == 'fea1':
+            try:
+                x = self.models.fea1_input(x, vec.wheelset)
+            except ValueError as exc:
+                self.windows_rejected += 1
+                self.last_error = f'fea1 window at {vec.mileage_start_m:.1f} m: {exc}'
+                return []
         if self.config.fusion == 'vote':
             pred = clf.predict(x)[0]
             p = (np.asarray(clf.classes_) == pred).astype(float)

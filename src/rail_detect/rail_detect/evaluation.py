@@ -253,8 +253,10 @@ def evaluate_stage1(models: Any, data: TrainingData, dataset_dir: str | Path | N
     if not speeds:
         raise ValueError('test_speeds_kmh: not given and not in the model metadata')
     levels = list(data.noise_levels)
-    c1 = _evaluate_classifier('classifier1', data.fea1, models.classifier1, speeds, levels,
-                              random_state)
+    from rail_detect.stage1_model import with_depth_estimate
+    c1 = _evaluate_classifier('classifier1', with_depth_estimate(data.fea1,
+                                                                 models.corrugation_gain),
+                              models.classifier1, speeds, levels, random_state)
     c2 = _evaluate_classifier('classifier2', data.fea2, models.classifier2, speeds, levels,
                               random_state)
     loc = (_evaluate_localisation(models, data, dataset_dir, speeds, min(levels))

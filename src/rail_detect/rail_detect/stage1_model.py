@@ -11,7 +11,12 @@ bispectral and time-frequency features span many decades), then
 :class:`~rail_detect.stage1.SVMDefectClassifier` (standardisation + RBF SVC, Platt
 probabilities) with C and gamma chosen by :func:`group_cv_search`, cross-validation over
 (speed, irregularity seed) groups of the training runs.
-    rules.json                          wheel-flat thresholds, dip calibration, ModelMetadata
+    rules.json                          wheel-flat thresholds, dip calibration, corrugation
+                                        gain, ModelMetadata
+
+Classifier 1 sees FEA1 with the corrugation depth estimate appended
+(:mod:`rail_detect.corrugation_gain`, fitted on the corrugated training windows);
+:meth:`Stage1Models.fea1_input` builds that input from FEA1 rows and their wheelset positions.
 
 Every file carries :class:`~rail_detect.model_store.ModelMetadata` (feature names, the training
 data manifest hash, training date, metrics, and in ``extra`` the feature configuration the
@@ -30,6 +35,8 @@ import numpy as np
 
 from rail_detect.model_store import (FORMAT_MARKER, FORMAT_VERSION, ModelFileError, ModelMetadata,
                                      load_sklearn_model, save_sklearn_model)
+from rail_detect.corrugation_gain import (DEPTH_ESTIMATE_NAME, CorrugationGain,
+                                          append_depth_estimate, fit_corrugation_gain)
 from rail_detect.rules import DipCalibration, WheelFlatThresholds
 from rail_detect.stage1 import CORRUGATION_LEVELS, SUPPORT_CLASSES, SVMDefectClassifier
 
@@ -98,6 +105,8 @@ class Stage1Models:
         Held-out figures, per classifier (``{'classifier1': {...}, 'classifier2': {...}}``).
     trained_at : str
         ISO 8601 UTC; filled on save when empty.
+    corrugation_gain : CorrugationGain or None
+        When set, classifier 1 takes FEA1 + ``depth_estimate_mm`` (:meth:`fea1_input`).
     """
 
     classifier1: Any
@@ -110,6 +119,20 @@ class Stage1Models:
     trained_at: str = ''
     extra: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+    corrugation_gain: CorrugationGain | None = None
+
+    @property
+    def classifier1_names(self) -> tuple[str, ...]:
+        """Input columns of classifier 1."""
+        n1 = _fea_names()[0]
+        return n1 + (DEPTH_ESTIMATE_NAME,) if self.corrugation_gain is not None else n1
+
+    def fea1_input(self, X: Any, wheelset: Any) -> np.ndarray:
+        """Classifier-1 input rows from FEA1 rows (shape (n, 12) or (12,)) and wheelsets."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        if self.corrugation_gain is None:
+            return X
+        return append_depth_estimate(X, _fea_names()[0], wheelset, self.corrugation_gain)[0]
 
     @property
     def version(self) -> str:
@@ -133,7 +156,7 @@ class Stage1Models:
         n1, n2 = _fea_names()
         save_sklearn_model(d / CLASSIFIER1_FILE, self.classifier1, self._meta(
             KIND_CLASSIFIER1, {'labels': {str(k): v for k, v in CORRUGATION_LEVELS.items()}},
-            n1, self.metrics.get('classifier1', {})))
+            self.classifier1_names, self.metrics.get('classifier1', {})))
         save_sklearn_model(d / CLASSIFIER2_FILE, self.classifier2, self._meta(
             KIND_CLASSIFIER2, {'labels': list(SUPPORT_CLASSES)}, n2,
             self.metrics.get('classifier2', {})))
@@ -144,7 +167,9 @@ class Stage1Models:
         payload = {'format': FORMAT_MARKER, 'format_version': FORMAT_VERSION,
                    'metadata': json.loads(meta.to_json()),
                    'wheel_flat': self.wheel_flat.to_dict(),
-                   'dip': None if self.dip is None else self.dip.to_dict()}
+                   'dip': None if self.dip is None else self.dip.to_dict(),
+                   'corrugation_gain': (None if self.corrugation_gain is None
+                                        else self.corrugation_gain.to_dict())}
         (d / RULES_FILE).write_text(json.dumps(payload, indent=1, sort_keys=True))
         self.path = d
         return d
@@ -165,10 +190,6 @@ class Stage1Models:
         if not d.is_dir():
             raise ModelFileError(f'stage-1 model directory {d} does not exist')
         n1, n2 = _fea_names()
-        c1, m1 = load_sklearn_model(d / CLASSIFIER1_FILE, expected_kind=KIND_CLASSIFIER1,
-                                    expected_feature_names=n1)
-        c2, m2 = load_sklearn_model(d / CLASSIFIER2_FILE, expected_kind=KIND_CLASSIFIER2,
-                                    expected_feature_names=n2)
         rp = d / RULES_FILE
         if not rp.is_file():
             raise ModelFileError(f'rules file {rp} does not exist')
@@ -176,6 +197,17 @@ class Stage1Models:
             rules = json.loads(rp.read_text())
         except json.JSONDecodeError as exc:
             raise ModelFileError(f'{rp} is not valid JSON: {exc}') from None
+        try:
+            gain = (None if rules.get('corrugation_gain') is None
+                    else CorrugationGain.from_dict(rules['corrugation_gain']))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelFileError(f'{rp}: corrugation_gain is malformed ({exc})') from None
+        if gain is not None:
+            n1 = n1 + (DEPTH_ESTIMATE_NAME,)
+        c1, m1 = load_sklearn_model(d / CLASSIFIER1_FILE, expected_kind=KIND_CLASSIFIER1,
+                                    expected_feature_names=n1)
+        c2, m2 = load_sklearn_model(d / CLASSIFIER2_FILE, expected_kind=KIND_CLASSIFIER2,
+                                    expected_feature_names=n2)
         if rules.get('format') != FORMAT_MARKER or rules.get('format_version') != FORMAT_VERSION:
             raise ModelFileError(f'{rp}: not a railmon model file of format version '
                                  f'{FORMAT_VERSION}')
@@ -206,7 +238,7 @@ class Stage1Models:
             None if rules.get('dip') is None else DipCalibration.from_dict(rules['dip']),
             m1.training_manifest_sha256, fc,
             {'classifier1': m1.metrics, 'classifier2': m2.metrics, 'rules': mr.metrics},
-            m1.trained_at, extra, d)
+            m1.trained_at, extra, d, gain)
 
 
 def signed_log(X: np.ndarray) -> np.ndarray:
@@ -267,7 +299,8 @@ def group_cv_search(X: np.ndarray, y: np.ndarray, groups: np.ndarray,
 
 
 def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibration | None = None,
-                 random_state: int = 0, n_jobs: int | None = None) -> tuple[Stage1Models, dict]:
+                 depth_estimate: bool = True, random_state: int = 0,
+                 n_jobs: int | None = None) -> tuple[Stage1Models, dict]:
     """Fit both classifiers on the training groups of ``data`` and the rules on healthy twins.
 
     C and gamma are chosen by :func:`group_cv_search` on the training groups only; the final
@@ -282,6 +315,10 @@ def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibra
     dip : DipCalibration, optional
         Stored as is (see ``training_data.simulate_dip_calibration`` and
         ``rules.fit_dip_calibration``).
+    depth_estimate : bool
+        Fit the corrugation gain on the corrugated training windows (their ``degree`` is the
+        depth in mm) and give classifier 1 the depth estimate (:func:`fit_gain_on_training`);
+        False trains classifier 1 on FEA1 alone.
 
     Returns
     -------
@@ -291,7 +328,9 @@ def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibra
     from rail_detect.training_data import group_split
 
     models, split, search = {}, {}, {}
-    for key, table in (('classifier1', data.fea1), ('classifier2', data.fea2)):
+    gain = fit_gain_on_training(data.fea1, test_speeds_kmh) if depth_estimate else None
+    for key, table in (('classifier1', with_depth_estimate(data.fea1, gain)),
+                       ('classifier2', data.fea2)):
         test = group_split(table.speed_kmh, test_speeds_kmh)
         train = table.trainable & ~test
         y = table.label[train]
@@ -314,5 +353,37 @@ def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibra
                           extra={'test_speeds_kmh': [float(v) for v in test_speeds_kmh],
                                  'dataset': data.dataset,
                                  'noise_levels_percent': list(data.noise_levels),
-                                 'search': search})
+                                 'search': search},
+                          corrugation_gain=gain)
     return bundle, split
+
+
+def fit_gain_on_training(fea1: Any, test_speeds_kmh: Sequence[float]) -> CorrugationGain:
+    """The corrugation gain from the corrugated (level >= 1) training windows of a fea1 table.
+
+    Raises
+    ------
+    ValueError
+        No corrugated training window (or too few per wheelset position).
+    """
+    from rail_detect.training_data import group_split
+    test = group_split(fea1.speed_kmh, test_speeds_kmh)
+    label = np.asarray(fea1.label).astype(str)
+    corr = fea1.trainable & ~test & np.isin(label, ['1', '2', '3']) & (fea1.degree > 0)
+    if not corr.any():
+        raise ValueError('fea1: no corrugated training window to fit the corrugation gain')
+    names = list(fea1.names)
+    X = fea1.X[corr]
+    return fit_corrugation_gain(X[:, names.index('amplitude_mps2')], fea1.degree[corr],
+                                X[:, names.index('speed_mps')],
+                                X[:, names.index('wavelength_m')], fea1.wheelset[corr])
+
+
+def with_depth_estimate(fea1: Any, gain: CorrugationGain | None) -> Any:
+    """A copy of a fea1 :class:`~rail_detect.training_data.WindowTable` whose X carries the
+    depth estimate as its last column (the table itself when ``gain`` is None)."""
+    if gain is None or len(fea1) == 0:
+        return fea1
+    from dataclasses import replace
+    X, names = append_depth_estimate(fea1.X, fea1.names, fea1.wheelset, gain)
+    return replace(fea1, X=X, names=names)

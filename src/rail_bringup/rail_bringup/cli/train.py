@@ -73,7 +73,11 @@ def load_or_build_features(data: Path, cache: Path | None, noise: list[float],
                 m = json.loads((data / 'manifest.json').read_text())
                 digest = manifest_hash({'config_hash': m['config_hash'],
                                         'runs': [ds.specs[i].run_id for i in ds.available]})
+            from rail_features.corrugation import FEA1_NAMES
+            from rail_features.support_indices import FEA2_NAMES
             if (fresh.manifest_sha256 != digest or fresh.feature_config != fc
+                    or tuple(fresh.fea1.names) != tuple(FEA1_NAMES)
+                    or tuple(fresh.fea2.names) != tuple(FEA2_NAMES)
                     or list(fresh.noise_levels) != [float(x) for x in noise]):
                 fresh = None
             elif not set(round(v, 3) for v in test_speeds) <= set(
