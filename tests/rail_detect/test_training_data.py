@@ -111,7 +111,11 @@ def test_windows_are_labelled_from_the_defect_span(tiny):
     f2 = td.fea2
     fast = f2.degree == 3.0
     assert set(f2.label[fast & (f2.mileage_start_m == 70.0)].tolist()) == {'fastener_looseness'}
-    assert set(f2.label[fast & (f2.mileage_start_m != 70.0)].tolist()) == {'normal'}
+    # the window before, within the rail decay length (2.3 m) of the loose seats 70-71.3 m, is
+    # excluded; the one after (75 m) lies beyond it
+    near = f2.mileage_start_m == 65.0
+    assert set(f2.label[fast & near].tolist()) == {EXCLUDED}
+    assert set(f2.label[fast & (f2.mileage_start_m != 70.0) & ~near].tolist()) == {'normal'}
     assert set(f2.label[np.isnan(f2.degree)].tolist()) == {'normal'}  # the twin
     assert f2.X.shape[1] == len(f2.names) == 27 and np.all(np.isfinite(f2.X))
     # the twin's wheels give the healthy statistics of the rules
@@ -137,3 +141,34 @@ def test_noise_levels_must_be_positive(tiny):
     root, _ = tiny
     with pytest.raises(ValueError, match='noise_levels'):
         build_training_data(root, noise_levels=(0.0,), progress=False)
+
+
+def test_rail_decay_length_of_crts2_from_beam_on_elastic_foundation():
+    from rail_detect.training_data import rail_decay_length_m
+    # pi / beta with beta = (k / (4 EI))^(1/4): CHN60 vertical EI = 2.059e11 * 3.217e-5 N m^2,
+    # k = 60 MN/m per seat / 0.65 m (by hand: beta = 1.3662 /m)
+    assert rail_decay_length_m() == pytest.approx(np.pi / 1.3662, rel=1e-4)
+
+
+def test_influence_span_covers_the_slab_of_a_void_and_the_rail_decay_of_fasteners():
+    from rail_detect.training_data import influence_span_m, rail_decay_length_m
+    d = rail_decay_length_m()
+    # a 0.65 m void at 40 m lies on the slab [39.0, 45.45] (pitch 6.5 m, slab 6.45 m)
+    s, e = influence_span_m({'type': 'ca_mortar_disengagement', 'start_m': 40.0, 'length_m': 0.65})
+    assert (s, e) == pytest.approx((39.0 - d, 45.45 + d))
+    # a void across a joint spans both slabs
+    s, e = influence_span_m({'type': 'ca_mortar_disengagement', 'start_m': 44.0, 'length_m': 3.0})
+    assert (s, e) == pytest.approx((39.0 - d, 45.5 + 6.45 + d))
+    s, e = influence_span_m({'type': 'fastener_looseness', 'start_m': 70.0, 'count': 3})
+    assert (s, e) == pytest.approx((70.0 - d, 71.3 + d))
+    corr = {'type': 'rail_corrugation', 'start_m': 70.0, 'length_m': 40.0, 'wavelength_m': 0.13,
+            'depth_mm': 0.05}
+    assert influence_span_m(corr) == defect_span_m(corr)
+    assert influence_span_m(None) is None
+
+
+def test_windows_near_a_support_defect_are_excluded_not_normal():
+    cov = np.array([0.0, 0.0, 0.3, 1.0, 0.0])
+    near = np.array([False, True, True, True, True])
+    lab = label_windows(cov, 'ca_mortar_disengagement', 'normal', 0.5, near)
+    assert lab.tolist() == ['normal', EXCLUDED, EXCLUDED, 'ca_mortar_disengagement', EXCLUDED]

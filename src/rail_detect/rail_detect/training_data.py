@@ -25,7 +25,14 @@ its offset) is compared with the defect span ``[s, e]`` of the run
 (1 for a point-like span inside the window). A window with coverage >= ``min_coverage`` carries
 the defect's label; one with ``0 < coverage < min_coverage`` only touches the defect and is
 *excluded* (marked ``label = EXCLUDED``), because its features mix a defect's response with normal
-track; a window without overlap is normal (corrugation level 0 for fea1, ``'normal'`` for fea2).
+track. A support defect (loose fasteners, a CA void) also changes the track *around* it: the
+slab over a void loses support as a whole, and the rail spreads a change of support over its
+decay length (about 2.3 m on CRTS II). Windows that miss the nominal span but overlap this
+influence span (:func:`influence_span_m`) are excluded as well: their response is neither normal
+nor the defect's, and a "normal" label there would teach the classifier that a defect's own
+response is normal track (measured on the 520-run sweep: 163 of the 166 held-out "normal" windows
+that the SVM called defective lay within 10 m of a defect, 3 on healthy runs). A window outside
+every influence span is normal (corrugation level 0 for fea1, ``'normal'`` for fea2).
 Defaults: fea1 (20 m windows, corrugation spans >= 20 m) 0.9; fea2 (5 m windows, defects of
 0 to 6.5 m) 0.5.
 
@@ -49,7 +56,7 @@ import numpy as np
 from rail_detect.stage1 import SUPPORT_CLASSES, corrugation_level
 
 __all__ = [
-    'EXCLUDED', 'FEA1_MIN_COVERAGE', 'FEA2_MIN_COVERAGE', 'DEFAULT_NOISE_LEVELS',
+    'EXCLUDED', 'LABELLING_VERSION', 'rail_decay_length_m', 'influence_span_m', 'FEA1_MIN_COVERAGE', 'FEA2_MIN_COVERAGE', 'DEFAULT_NOISE_LEVELS',
     'WindowTable', 'HealthyStatistics', 'TrainingData', 'defect_span_m', 'window_coverage',
     'label_windows', 'run_block', 'twin_reference', 'run_features', 'build_training_data',
     'group_split', 'feature_config_dict', 'simulate_dip_calibration',
@@ -60,6 +67,9 @@ FEA1_MIN_COVERAGE = 0.9
 FEA2_MIN_COVERAGE = 0.5
 DEFAULT_NOISE_LEVELS = (1.0, 3.0, 5.0)
 FEA1_INDEX_NAMES = ('DCI',)
+#: Version of the labelling rules (a features cache of another version is rebuilt):
+#: 1 nominal spans only; 2 windows in a support defect's influence span are excluded.
+LABELLING_VERSION = 2
 FEA2_INDEX_NAMES = ('VDI', 'LDI', 'ptp_vertical_mps2')
 
 
@@ -75,6 +85,54 @@ def defect_span_m(defect: dict[str, Any] | None) -> tuple[float, float] | None:
     if span is None:
         return None
     return float(span[0]), float(span[1])
+
+
+def rail_decay_length_m(track: Any = None) -> float:
+    """Distance over which a change of rail support is felt: ``pi / beta`` of the rail as a
+    beam on the fasteners' elastic foundation (``beta = (k / 4EI)^(1/4)``, ``k`` the fastener
+    stiffness per metre), the larger of vertical and lateral bending (m).
+
+    With the default CRTS II parameters (CHN60, WJ-8 at 0.65 m): 2.30 m vertical, 1.74 m lateral.
+    """
+    from rail_sim.track import TrackParameters
+    p = track or TrackParameters()
+    out = []
+    for ei, k in ((p.rail.EI_vertical, p.fastener.k_vertical),
+                  (p.rail.EI_lateral, p.fastener.k_lateral)):
+        beta = (k / p.fastener.spacing_m / (4.0 * ei)) ** 0.25
+        out.append(math.pi / beta)
+    return float(max(out))
+
+
+def influence_span_m(defect: dict[str, Any] | None, track: Any = None
+                     ) -> tuple[float, float] | None:
+    """Track span whose axle-box response a defect changes, beyond its nominal span (m).
+
+    A defect of the *support* changes the track around it, not only above it:
+
+    * CA mortar disengagement: the slab(s) over the void lose support as a whole, so the span
+      runs over every slab the void touches (slabs at ``k * pitch``, ``length`` long), plus the
+      rail decay length (:func:`rail_decay_length_m`) each side;
+    * fastener looseness: the loose seats, plus the rail decay length each side.
+
+    Rail-surface defects (corrugation, dips, squats) excite the wheel only where they are; their
+    influence span is the nominal span. None for a healthy run or a wheel defect.
+    """
+    span = defect_span_m(defect)
+    if span is None:
+        return None
+    kind = dict(defect or {}).get('type')
+    if kind not in ('ca_mortar_disengagement', 'fastener_looseness'):
+        return span
+    from rail_sim.track import TrackParameters
+    p = track or TrackParameters()
+    s, e = span
+    if kind == 'ca_mortar_disengagement':
+        pitch = p.slab.pitch_m
+        s = math.floor(s / pitch) * pitch
+        e = math.floor(e / pitch) * pitch + p.slab.length_m
+    d = rail_decay_length_m(p)
+    return s - d, e + d
 
 
 def window_coverage(start_m: np.ndarray, end_m: np.ndarray,
@@ -99,13 +157,19 @@ def window_coverage(start_m: np.ndarray, end_m: np.ndarray,
 
 
 def label_windows(coverage: np.ndarray, defect_label: Any, normal_label: Any,
-                  min_coverage: float) -> np.ndarray:
-    """Labels from coverages: the defect's, :data:`EXCLUDED`, or normal (object array)."""
+                  min_coverage: float, near: np.ndarray | None = None) -> np.ndarray:
+    """Labels from coverages: the defect's, :data:`EXCLUDED`, or normal (object array).
+
+    ``near`` (bool, same shape) marks windows that overlap the defect's influence span
+    (:func:`influence_span_m`); those below ``min_coverage`` are excluded too.
+    """
     if not 0 < min_coverage <= 1:
         raise ValueError(f'min_coverage: must be in (0, 1], got {min_coverage}')
     c = np.asarray(coverage, dtype=float)
     out = np.empty(c.shape, dtype=object)
     out[:] = normal_label
+    if near is not None:
+        out[np.asarray(near, dtype=bool) & (c < min_coverage)] = EXCLUDED
     out[(c > 0) & (c < min_coverage)] = EXCLUDED
     out[c >= min_coverage] = defect_label
     return out
@@ -254,6 +318,7 @@ class TrainingData:
     dataset: str
     feature_config: dict[str, Any]
     noise_levels: tuple[float, ...]
+    labelling: int = LABELLING_VERSION
 
     def save(self, path: str | Path) -> Path:
         """Write a compressed ``.npz`` (features cache)."""
@@ -263,7 +328,8 @@ class TrainingData:
                   **{f'healthy/{k}': v for k, v in asdict(self.healthy).items()}}
         arrays['meta'] = np.array(json.dumps({
             'manifest_sha256': self.manifest_sha256, 'dataset': self.dataset,
-            'feature_config': self.feature_config, 'noise_levels': list(self.noise_levels)}))
+            'feature_config': self.feature_config, 'noise_levels': list(self.noise_levels),
+            'labelling': self.labelling}))
         np.savez_compressed(p, **arrays)
         return p
 
@@ -277,7 +343,7 @@ class TrainingData:
         return TrainingData(WindowTable.from_arrays(d, 'fea1/', 'fea1'),
                             WindowTable.from_arrays(d, 'fea2/', 'fea2'), healthy,
                             meta['manifest_sha256'], meta['dataset'], meta['feature_config'],
-                            tuple(meta['noise_levels']))
+                            tuple(meta['noise_levels']), int(meta.get('labelling', 1)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -360,6 +426,7 @@ def run_features(dataset_dir: str | Path, index: int, noise_percent: float,
     from dataclasses import replace
     records = extract_record(block, replace(cfg, feature_sets=tuple(sets)), reference)
     span = defect_span_m(spec.defect)
+    zone = influence_span_m(spec.defect)
     degree = math.nan if spec.degree is None else float(spec.degree)
 
     def table(feature_set: str, names: Sequence[str], index_names: Sequence[str],
@@ -371,12 +438,13 @@ def run_features(dataset_dir: str | Path, index: int, noise_percent: float,
         start = np.array([r.mileage_start_m for r in recs])
         end = np.array([r.mileage_end_m for r in recs])
         cov = window_coverage(start, end, span)
+        near = window_coverage(start, end, zone) > 0
         n = len(recs)
         idx = {k: np.array([index_of.get((r.wheelset, r.mileage_start_m), {}).get(k, math.nan)
                             for r in recs]) for k in index_names}
         return WindowTable(
             feature_set, tuple(names), np.vstack([r.values for r in recs]),
-            label_windows(cov, defect_label, normal_label, min_cov), np.full(n, degree),
+            label_windows(cov, defect_label, normal_label, min_cov, near), np.full(n, degree),
             np.full(n, index), np.array([r.wheelset for r in recs]), start, end,
             np.array([r.speed_mps for r in recs]), np.full(n, spec.speed_kmh),
             np.full(n, spec.irregularity_seed, dtype=np.int64), np.full(n, noise_percent), cov,

@@ -75,7 +75,9 @@ def load_or_build_features(data: Path, cache: Path | None, noise: list[float],
                                         'runs': [ds.specs[i].run_id for i in ds.available]})
             from rail_features.corrugation import FEA1_NAMES
             from rail_features.support_indices import FEA2_NAMES
+            from rail_detect.training_data import LABELLING_VERSION
             if (fresh.manifest_sha256 != digest or fresh.feature_config != fc
+                    or fresh.labelling != LABELLING_VERSION
                     or tuple(fresh.fea1.names) != tuple(FEA1_NAMES)
                     or tuple(fresh.fea2.names) != tuple(FEA2_NAMES)
                     or list(fresh.noise_levels) != [float(x) for x in noise]):
