@@ -172,3 +172,25 @@ def test_support_windows_ringing_after_a_dip_are_not_reported(models):
     reports = run(StreamingDetector(models), recs)
     assert sorted((d.defect_type, d.mileage_start_m) for d in reports) == [
         ('ca_mortar_disengagement', 1060.0), ('dipped_joint', 1015.0)]
+
+
+def test_support_windows_of_a_flat_wheelset_do_not_count(models):
+    """A flat wheel raises its wheelset's support features everywhere: once the wheel-flat rule
+    has judged wheelset 2 flat, a cell only it (and one other wheelset) calls defective is not a
+    support defect, while the same windows without the flat finding are."""
+    rng = np.random.default_rng(4)
+    recs = pass_over({}, 'fea2', 10, 5.0, rng)
+    for r in recs:  # wheelsets 1, 2 and 3 call cells 3-4 CA: 3 of 4 votes
+        if r.wheelset in (1, 2, 3) and 1015.0 <= r.mileage_start_m < 1025.0:
+            r.values[:] = -5.0 + 0.3 * rng.standard_normal(r.values.size)
+    without = run(StreamingDetector(models), recs)
+    assert [d.defect_type for d in without] == ['ca_mortar_disengagement']
+
+    det = StreamingDetector(models, DetectorConfig(wheel_window_revolutions=6))
+    period = 2.7 / SPEED_MPS
+    mil = 990.0 + 2.7 * np.arange(6)
+    flat = det.on_wheel_revolutions(WheelRevolutions(
+        wheelset=2, side='left', revolution_period_s=period, mileage_m=mil, rms=np.full(6, 5.0),
+        crest_factor=np.full(6, 6.0), wfi=np.full(6, 40.0)))
+    assert [d.defect_type for d in flat] == ['wheel_flat']
+    assert run(det, recs) == []

@@ -18,6 +18,11 @@ published again (an update), never a second id.
   support defect, is dropped (corrugation and support defects raise the peak-to-peak too), so a
   candidate waits until the corrugation window over it is decided.
 * wheel revolutions -> :class:`~rail_detect.rules.WheelFlatRule` per wheel (wheelset, side).
+  Once a wheelset is judged flat, its fea2 windows count as normal for classifier 2: a flat
+  hits the rail once per revolution and raises the vertical energy index (EIV) of that
+  wheelset's windows everywhere (the demo's flat wheelset 2: 96 % of its healthy-track windows
+  called CA mortar disengagement, the other wheelsets 0 to 22 %), so the track's support
+  condition is judged from the other wheelsets.
 """
 from __future__ import annotations
 
@@ -155,6 +160,7 @@ class StreamingDetector:
         self._speed_mps = 0.0
         self._ids: dict[tuple[str, int], str] = {}
         self._wheel_reported: dict[tuple[int, str], tuple[str, int]] = {}
+        self._flat_wheelsets: set[int] = set()
         self._count = 0
         self.latest_mileage_m = math.nan
         self.latest_stamp_ns = 0
@@ -248,6 +254,7 @@ class StreamingDetector:
         if self._wheel_reported.get(key) == state:
             return []  # the same finding: no repeated report
         self._wheel_reported[key] = state
+        self._flat_wheelsets.add(int(dec.wheelset))
         did = self._id('wheel_flat', hash(key))
         d = Defect('wheel_flat', dec.level, dec.mileage_start_m, dec.mileage_end_m,
                    float(np.clip(dec.fraction_exceeding, 0, 1)), 'rule', defect_id=did,
@@ -389,9 +396,10 @@ class StreamingDetector:
     def _release_support(self, final: bool = False) -> list[Defect]:
         """Pass fea2 windows to the span tracker once the corrugation over them is decided.
 
-        Classifier 2 never saw corrugated rail or dipped joints (its training runs are support
-        defects and healthy twins): inside a corrugated stretch, and in the windows after a dip
-        candidate within ``dip_ringing_s`` (the impact's ringing), its windows count as normal.
+        Classifier 2 never saw corrugated rail, dipped joints or flat wheels (its training runs
+        are support defects and healthy twins): inside a corrugated stretch, in the windows after
+        a dip candidate within ``dip_ringing_s`` (the impact's ringing), and for a wheelset judged
+        flat, its windows count as normal.
         """
         out: list[Defect] = []
         keep = []
@@ -406,7 +414,8 @@ class StreamingDetector:
             ringing = key not in self._dip_keys and any(
                 key - j in self._dip_keys for j in range(1, 1 + max(1, int(math.ceil(
                     self.config.dip_ringing_s * self._speed_mps / self.config.support_hop_m)))))
-            if any(self._corr_decided.get(c, False) for c in cells) or ringing:
+            flat = res.wheelset in self._flat_wheelsets
+            if any(self._corr_decided.get(c, False) for c in cells) or ringing or flat:
                 res = WindowResult(res.wheelset, res.mileage_start_m, res.mileage_end_m,
                                    res.classes, normal)
             out += self._span_events(self._supp.add(res), None)
