@@ -49,7 +49,7 @@ def evaluated():
     healthy = HealthyStatistics(np.full(m, 80.0), 2 + rng.random(m), 5 + rng.random(m),
                                 np.full(m, 80.0), 30 + rng.random(m))
     td = TrainingData(f1, f2, healthy, 'c' * 64, 'synthetic', {}, (1.0, 3.0))
-    models, _ = train_stage1(td, [300.0], depth_estimate=False)  # no physical FEA1 here
+    models, _ = train_stage1(td, [300.0])  # no corrugation gain: FEA1 alone
     return td, models, evaluate_stage1(models, td, None, [300.0])
 
 
@@ -99,7 +99,8 @@ def test_train_and_evaluate_commands(tmp_path):
     generate(sweep, data, workers=1, runner='test_training_data:synthetic_run', progress=False)
     models = tmp_path / 'models'
     assert main(['train', 'stage1', '--data', str(data), '--out', str(models), '--test-speeds',
-                 '300', '--noise', '3', '--no-dip', '--workers', '1', '--no-progress']) == 0
+                 '300', '--noise', '3', '--no-dip', '--no-corrugation-gain', '--workers', '1',
+                 '--no-progress']) == 0
     m = Stage1Models.load(models)
     assert m.extra['test_speeds_kmh'] == [300.0] and m.dip is None
     assert 'heldout_balanced_accuracy' in m.metrics['classifier2']

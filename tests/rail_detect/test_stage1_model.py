@@ -132,9 +132,15 @@ def test_svm_on_simulated_runs_beats_the_baselines_on_an_unseen_speed(tmp_path):
     generate(sweep, tmp_path / 'ds', workers=2, progress=False)
     td = build_training_data(tmp_path / 'ds', all_noise_speeds_kmh=[300], workers=2,
                              progress=False)
-    models, _ = train_stage1(td, [300.0])
+    from rail_detect.corrugation_gain import simulate_corrugation_gain
+    gain = simulate_corrugation_gain('CRH3', speeds_kmh=(240, 280, 320, 360),
+                                     wavelength_range_m=(0.12, 0.14), points_per_cycle=6,
+                                     workers=2, progress=False)
+    models, _ = train_stage1(td, [300.0], corrugation_gain=gain)
     ev = evaluate_stage1(models, td, tmp_path / 'ds', [300.0])
     c1, c2 = ev.classifier1, ev.classifier2
+    # with the depth estimate the levels (0, 1 and 3 here) are right on the unseen speed
+    assert c1.heldout_balanced['SVM'] >= 0.95
     print('classifier 1', c1.heldout_balanced, c1.confusion.tolist())
     print('classifier 2', c2.heldout_balanced, c2.confusion.tolist())
     # corrugated vs smooth rail on the unseen speed
@@ -152,6 +158,21 @@ def test_svm_on_simulated_runs_beats_the_baselines_on_an_unseen_speed(tmp_path):
     assert ev.localisation.false_alarms_healthy == 0
 
 
+def _log_gain(v, lam, w):
+    """A gain like rail_sim's: smooth in frequency, swinging with the bogie phase."""
+    lf = np.log(v / lam / 600.0)
+    return (12.0 + 2.9 * lf - 0.4 * lf ** 2
+            + (0.4 if w % 2 else -0.4) * np.cos(2 * np.pi * 2.5 / lam))
+
+
+def _gain_table():
+    from rail_detect.corrugation_gain import CorrugationGain, wavelength_grid
+    speeds = np.array([200, 240, 280, 320, 360, 400]) / 3.6
+    lams = wavelength_grid(0.10, 0.16, 2.5, 10)
+    lg = np.array([[[_log_gain(v, lam, w) for lam in lams] for v in speeds] for w in (1, 2, 3, 4)])
+    return CorrugationGain('TEST', (1, 2, 3, 4), tuple(speeds), tuple(lams), lg)
+
+
 def _physical_fea1(rng, speeds_kmh, wheelsets=(1, 2, 3, 4)):
     """FEA1 rows as the corrugation physics shapes them: the amplitude at the main frequency is
     depth x a wheelset- and frequency-dependent gain; H1..H9 grow with speed (as the simulated
@@ -164,10 +185,9 @@ def _physical_fea1(rng, speeds_kmh, wheelsets=(1, 2, 3, 4)):
         v = v_kmh / 3.6
         for seed in (1, 2):
             for depth in (0.0, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09, 0.10):
-                for lam in (0.12, 0.14):
+                for lam in (0.12, 0.13, 0.14):
                     for w in wheelsets:
-                        lf = np.log(v / lam / 600.0)
-                        g = np.exp(12.0 + 0.2 * (w % 2) + 2.9 * lf - 0.4 * lf ** 2)
+                        g = np.exp(_log_gain(v, lam, w))
                         amp = 1e-3 * (depth if depth else 0.004) * g * (1 + 0.01 * rng.standard_normal())
                         h = (np.log(amp) + 2.5 * np.log(v / 80.0)) * np.ones(9) + 0.3 * rng.standard_normal(9)
                         rows.append(np.r_[v, lam, np.exp(h), amp])
@@ -210,13 +230,13 @@ def test_depth_estimate_carries_classifier1_to_an_unseen_speed(tmp_path):
                                 np.full(m, 80.0), 30 + rng.random(m))
     td = TrainingData(_physical_fea1(rng, speeds), _fea2_table(rng, speeds), healthy, 'd' * 64,
                       'synthetic', {}, (1.0,))
-    models, split = train_stage1(td, [325.0])
-    assert models.corrugation_gain is not None and models.corrugation_gain.residual_std < 0.02
+    models, split = train_stage1(td, [325.0], corrugation_gain=_gain_table())
+    assert models.corrugation_gain == _gain_table()
     X = models.fea1_input(td.fea1.X[split['fea1']], td.fea1.wheelset[split['fea1']])
     y = td.fea1.label[split['fea1']].astype(int)
     assert np.mean(models.classifier1.predict(X) == y) >= 0.98
     # FEA1 alone: the H-only boundary moves with speed; the depth estimate is what generalises
-    plain, split2 = train_stage1(td, [325.0], depth_estimate=False)
+    plain, split2 = train_stage1(td, [325.0])
     Xp = td.fea1.X[split2['fea1']]
     assert np.mean(plain.classifier1.predict(Xp) == y) < np.mean(models.classifier1.predict(X) == y)
     # the bundle stores the gain and the input names, and predicts the same after loading

@@ -1,37 +1,46 @@
 """Corrugation gain: the vehicle's axle-box acceleration per metre of corrugation depth.
 
 A sinusoidal rail profile of depth ``d`` (peak to trough, as ``depth_mm`` of the simulator's
-corrugation and of seed 000) passed at speed ``V`` excites the wheelset at ``f = V / lambda``;
-for the small depths of interest the wheel-rail system is linear (the fitted exponent of depth is
-0.99 to 1.00 on the simulated sweeps), so the measured amplitude at ``f``
-(``amplitude_mps2`` of FEA1, :func:`rail_features.corrugation.amplitude_at`) is
+corrugation and of seed 000) passed at speed ``V`` excites the wheelsets at ``f = V / lambda``.
+For the small depths of interest the wheel-rail system is linear (the fitted exponent of depth
+is 0.99 to 1.00 on the simulated sweeps), so the measured amplitude at ``f`` (``amplitude_mps2``
+of FEA1, :func:`rail_features.corrugation.amplitude_at`) is
 
-    A = d * G_w(V, f),
+    A_w = d * G_w(V, lambda)
 
-with ``G_w`` the receptance-like gain of wheelset position ``w`` (the leading and trailing
-wheelsets of a bogie differ by about 30 %). :class:`CorrugationGain` fits ``log G_w`` as a
-cubic in ``log f`` plus a linear term in ``log V`` on the labelled corrugation windows of the
-training split (least squares, inputs standardised, clamped to the training range when applied),
-and inverts it: ``depth_estimate = A / G_w(V, f)``. Classifier 1 receives that estimate as one
-more feature (:func:`append_depth_estimate`); the SVM then separates levels on a quantity that
-does not drift with speed, which H1..H9 do (their logarithms move by 2.5 between 250 and
-350 km/h at one depth).
+for wheelset position ``w``. ``G`` is *not* a smooth function of frequency alone: the two
+wheelsets of a bogie (wheelbase ``a``) excite the same rails with the phase difference
+``2 pi a / lambda``, and the rail carries each one's vibration to the other, so ``G_w`` of the
+leading and trailing wheelsets swings by a factor 2 to 3 whenever ``a / lambda`` changes by one
+(every ~7 mm of wavelength near 130 mm for a = 2.5 m; measured on rail_sim's CRH3). A gain
+learned from a sweep with a few wavelengths is therefore only right at those wavelengths.
 
-The gain is stored in the stage-1 bundle's ``rules.json`` (JSON, like the dip calibration).
+:func:`simulate_corrugation_gain` computes ``G`` for a vehicle by its digital twin instead: short
+rail_sim runs over a corrugation of known depth (no irregularity) on a grid of speeds and of
+wavelengths, the wavelength grid uniform in ``1 / lambda`` with ``points_per_cycle`` points per
+period of the bogie phase. No labelled measurement is needed, so a new vehicle type gets its gain
+from its vehicle file. :class:`CorrugationGain` interpolates ``log G`` (cubic in speed and in
+``1 / lambda``; inputs outside the grid are clamped to it) and inverts it:
+``depth_estimate = A / G_w(V, lambda)``. Classifier 1 receives that estimate as one more feature
+(:func:`append_depth_estimate`); H1..H9 drift with speed at one depth (their logarithms move by
+2.5 between 250 and 350 km/h), the estimate does not.
+
+The gain is stored in the stage-1 bundle's ``rules.json``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
 
-__all__ = ['DEPTH_ESTIMATE_NAME', 'CorrugationGain', 'fit_corrugation_gain',
-           'append_depth_estimate']
+__all__ = ['DEPTH_ESTIMATE_NAME', 'CorrugationGain', 'wavelength_grid',
+           'measure_corrugation_gain', 'simulate_corrugation_gain', 'append_depth_estimate']
 
 #: Name of the feature :func:`append_depth_estimate` adds to FEA1.
 DEPTH_ESTIMATE_NAME = 'depth_estimate_mm'
-_FREQUENCY_DEGREE = 3
 
 
 def _column(names: Sequence[str], name: str) -> int:
@@ -43,52 +52,73 @@ def _column(names: Sequence[str], name: str) -> int:
 
 @dataclass(frozen=True)
 class CorrugationGain:
-    """Fitted ``log G_w(V, f)`` per wheelset position (see the module docstring).
+    """``G_w(V, lambda)`` on a grid, per wheelset position (see the module docstring).
 
     Attributes
     ----------
+    vehicle : str
+        Vehicle type the gain was simulated for.
     wheelsets : tuple of int
-        Wheelset positions with a fit.
-    coefficients : tuple of tuple of float
-        Per wheelset, the coefficients of ``[1, zv, zf, zf^2, zf^3]``; ``zv``, ``zf`` are the
-        standardised ``log V`` and ``log f``.
-    log_speed_mean, log_speed_scale, log_frequency_mean, log_frequency_scale : float
-        Standardisation (``log`` of m/s and Hz).
-    log_speed_range, log_frequency_range : (float, float)
-        Training range; inputs are clamped to it.
-    residual_std : float
-        RMS of the training residuals of ``log G`` (``0.01`` = 1 % depth error).
+        Wheelset positions (the numbers of the ``wheelset_<i>`` channels).
+    speeds_mps : tuple of float
+        Speed grid (m/s), ascending, at least 4 points.
+    wavelengths_m : tuple of float
+        Wavelength grid (m), descending (ascending in ``1 / lambda``), at least 4 points.
+    log_gain : ndarray, shape (n_wheelsets, n_speeds, n_wavelengths)
+        ``log G`` with ``G`` in (m/s^2) per metre of depth.
+    depth_mm : float
+        Depth of the calibration runs (mm).
     """
 
+    vehicle: str
     wheelsets: tuple[int, ...]
-    coefficients: tuple[tuple[float, ...], ...]
-    log_speed_mean: float
-    log_speed_scale: float
-    log_frequency_mean: float
-    log_frequency_scale: float
-    log_speed_range: tuple[float, float]
-    log_frequency_range: tuple[float, float]
-    residual_std: float
+    speeds_mps: tuple[float, ...]
+    wavelengths_m: tuple[float, ...]
+    log_gain: np.ndarray = field(compare=False)
+    depth_mm: float = 0.07
 
-    def _basis(self, speed_mps: np.ndarray, frequency_hz: np.ndarray) -> np.ndarray:
-        lv = np.clip(np.log(speed_mps), *self.log_speed_range)
-        lf = np.clip(np.log(frequency_hz), *self.log_frequency_range)
-        zv = (lv - self.log_speed_mean) / self.log_speed_scale
-        zf = (lf - self.log_frequency_mean) / self.log_frequency_scale
-        return np.column_stack([np.ones_like(zv), zv] + [zf ** k for k in
-                                                         range(1, _FREQUENCY_DEGREE + 1)])
+    def __post_init__(self) -> None:
+        lg = np.asarray(self.log_gain, dtype=float)
+        shape = (len(self.wheelsets), len(self.speeds_mps), len(self.wavelengths_m))
+        if lg.shape != shape:
+            raise ValueError(f'log_gain: shape {lg.shape}, expected {shape}')
+        if len(self.speeds_mps) < 4 or len(self.wavelengths_m) < 4:
+            raise ValueError('speeds_mps, wavelengths_m: need >= 4 grid points each '
+                             '(cubic interpolation)')
+        if np.any(np.diff(self.speeds_mps) <= 0) or np.any(np.diff(self.wavelengths_m) >= 0):
+            raise ValueError('speeds_mps must ascend and wavelengths_m descend strictly')
+        if not np.all(np.isfinite(lg)):
+            raise ValueError('log_gain: non-finite values')
+        object.__setattr__(self, 'log_gain', lg)
+
+    def __eq__(self, other: object) -> bool:
+        return (isinstance(other, CorrugationGain)
+                and (self.vehicle, self.wheelsets, self.speeds_mps, self.wavelengths_m,
+                     self.depth_mm) == (other.vehicle, other.wheelsets, other.speeds_mps,
+                                        other.wavelengths_m, other.depth_mm)
+                and np.array_equal(self.log_gain, other.log_gain))
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def _interpolators(self) -> list[Any]:
+        cached = self.__dict__.get('_interp')
+        if cached is None:
+            from scipy.interpolate import RegularGridInterpolator
+            grid = (np.asarray(self.speeds_mps), 1.0 / np.asarray(self.wavelengths_m))
+            cached = [RegularGridInterpolator(grid, lg, method='cubic') for lg in self.log_gain]
+            object.__setattr__(self, '_interp', cached)
+        return cached
 
     def gain(self, speed_mps: Any, wavelength_m: Any, wheelset: Any) -> np.ndarray:
-        """``G_w(V, V / lambda)`` in (m/s^2) per metre of depth, shape of the broadcast inputs.
+        """``G_w(V, lambda)`` in (m/s^2) per metre of depth, shape of the broadcast inputs.
 
         Raises
         ------
         ValueError
-            For a non-positive speed or wavelength, or a wheelset position without a fit.
+            A non-positive speed or wavelength, or a wheelset position without a gain.
         """
         v, lam, w = np.broadcast_arrays(np.asarray(speed_mps, float),
-                                        np.asarray(wavelength_m, float),
-                                        np.asarray(wheelset))
+                                        np.asarray(wavelength_m, float), np.asarray(wheelset))
         shape = v.shape
         v, lam, w = v.ravel(), lam.ravel(), w.ravel().astype(int)
         if np.any(~(v > 0)) or np.any(~(lam > 0)):
@@ -96,88 +126,149 @@ class CorrugationGain:
         unknown = sorted(set(w.tolist()) - set(self.wheelsets))
         if unknown:
             raise ValueError(f'wheelset: positions {unknown} have no corrugation gain; '
-                             f'the gain was fitted for {list(self.wheelsets)}')
-        basis = self._basis(v, v / lam)
-        coef = np.asarray(self.coefficients)[[self.wheelsets.index(k) for k in w]]
-        return np.exp(np.einsum('ij,ij->i', basis, coef)).reshape(shape)
+                             f'{self.vehicle} was calibrated for {list(self.wheelsets)}')
+        vs = np.clip(v, self.speeds_mps[0], self.speeds_mps[-1])
+        ks = np.clip(1.0 / lam, 1.0 / self.wavelengths_m[0], 1.0 / self.wavelengths_m[-1])
+        out = np.empty(v.size)
+        interp = self._interpolators()
+        for i, k in enumerate(self.wheelsets):
+            sel = w == k
+            if sel.any():
+                out[sel] = interp[i](np.column_stack([vs[sel], ks[sel]]))
+        return np.exp(out).reshape(shape)
 
-    def depth_mm(self, amplitude_mps2: Any, speed_mps: Any, wavelength_m: Any,
-                 wheelset: Any) -> np.ndarray:
+    def depth_mm_of(self, amplitude_mps2: Any, speed_mps: Any, wavelength_m: Any,
+                    wheelset: Any) -> np.ndarray:
         """Depth estimate ``A / G`` in mm (array of the broadcast shape)."""
         return 1e3 * np.asarray(amplitude_mps2, float) / self.gain(speed_mps, wavelength_m,
                                                                    wheelset)
 
     def to_dict(self) -> dict[str, Any]:
-        return {'wheelsets': list(self.wheelsets),
-                'coefficients': [list(c) for c in self.coefficients],
-                'log_speed_mean': self.log_speed_mean, 'log_speed_scale': self.log_speed_scale,
-                'log_frequency_mean': self.log_frequency_mean,
-                'log_frequency_scale': self.log_frequency_scale,
-                'log_speed_range': list(self.log_speed_range),
-                'log_frequency_range': list(self.log_frequency_range),
-                'residual_std': self.residual_std}
+        return {'vehicle': self.vehicle, 'wheelsets': list(self.wheelsets),
+                'speeds_mps': list(self.speeds_mps), 'wavelengths_m': list(self.wavelengths_m),
+                'depth_mm': self.depth_mm,
+                'log_gain': self.log_gain.tolist()}
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> 'CorrugationGain':
-        return CorrugationGain(
-            tuple(int(k) for k in d['wheelsets']),
-            tuple(tuple(float(x) for x in c) for c in d['coefficients']),
-            float(d['log_speed_mean']), float(d['log_speed_scale']),
-            float(d['log_frequency_mean']), float(d['log_frequency_scale']),
-            tuple(float(x) for x in d['log_speed_range']),  # type: ignore[arg-type]
-            tuple(float(x) for x in d['log_frequency_range']),  # type: ignore[arg-type]
-            float(d['residual_std']))
+        return CorrugationGain(str(d['vehicle']), tuple(int(k) for k in d['wheelsets']),
+                               tuple(float(x) for x in d['speeds_mps']),
+                               tuple(float(x) for x in d['wavelengths_m']),
+                               np.asarray(d['log_gain'], dtype=float), float(d['depth_mm']))
 
 
-def fit_corrugation_gain(amplitude_mps2: Any, depth_mm: Any, speed_mps: Any, wavelength_m: Any,
-                         wheelset: Any, min_windows: int = 2) -> CorrugationGain:
-    """Least-squares fit of ``log(A / d)`` per wheelset position (module docstring).
-
-    Parameters
-    ----------
-    amplitude_mps2, depth_mm, speed_mps, wavelength_m, wheelset : array_like, shape (n,)
-        Corrugated training windows: measured amplitude at the main frequency (m/s^2), the
-        true depth (mm), speed (m/s), the estimated wavelength (m) and the wheelset position.
-    min_windows : int
-        Fewest windows per wheelset position.
+def wavelength_grid(shortest_m: float, longest_m: float, wheelbase_m: float,
+                    points_per_cycle: int = 10) -> np.ndarray:
+    """Wavelengths (m, descending) uniform in ``1 / lambda`` with ``points_per_cycle`` points per
+    period of the bogie phase ``2 pi a / lambda`` (and at least 4).
 
     Raises
     ------
     ValueError
-        Unequal lengths, non-positive values, or a wheelset with fewer than ``min_windows``.
+        ``0 < shortest < longest`` and ``wheelbase > 0`` and ``points_per_cycle >= 2`` violated.
     """
-    arrays = [np.asarray(a, float).ravel() for a in
-              (amplitude_mps2, depth_mm, speed_mps, wavelength_m)]
-    w = np.asarray(wheelset).ravel().astype(int)
-    if len({a.size for a in arrays} | {w.size}) != 1:
-        raise ValueError('amplitude_mps2, depth_mm, speed_mps, wavelength_m, wheelset: '
-                         'need equal lengths')
-    a, d, v, lam = arrays
-    for name, x in zip(('amplitude_mps2', 'depth_mm', 'speed_mps', 'wavelength_m'), arrays):
-        if x.size == 0 or np.any(~(x > 0)) or not np.all(np.isfinite(x)):
-            raise ValueError(f'{name}: need finite values > 0 (got {x.size} values)')
-    lv, lf = np.log(v), np.log(v / lam)
-    scale = lambda x: float(x.std()) if x.std() > 1e-12 else 1.0  # noqa: E731
-    proto = CorrugationGain((), (), float(lv.mean()), scale(lv), float(lf.mean()), scale(lf),
-                            (float(lv.min()), float(lv.max())), (float(lf.min()), float(lf.max())),
-                            0.0)
-    y = np.log(a) - np.log(1e-3 * d)
-    basis = proto._basis(v, v / lam)
-    wheelsets, coefs, resid = [], [], []
-    for k in sorted(set(w.tolist())):
-        sel = w == k
-        if sel.sum() < min_windows:
-            raise ValueError(f'wheelset {k}: {int(sel.sum())} corrugated windows, '
-                             f'need >= {min_windows}')
-        c, *_ = np.linalg.lstsq(basis[sel], y[sel], rcond=1e-10)
-        wheelsets.append(k)
-        coefs.append(tuple(float(x) for x in c))
-        resid.append(y[sel] - basis[sel] @ c)
-    r = np.concatenate(resid)
-    return CorrugationGain(tuple(wheelsets), tuple(coefs), proto.log_speed_mean,
-                           proto.log_speed_scale, proto.log_frequency_mean,
-                           proto.log_frequency_scale, proto.log_speed_range,
-                           proto.log_frequency_range, float(np.sqrt(np.mean(r * r))))
+    if not (0 < shortest_m < longest_m) or not wheelbase_m > 0 or points_per_cycle < 2:
+        raise ValueError('wavelength_grid: need 0 < shortest_m < longest_m, wheelbase_m > 0, '
+                         f'points_per_cycle >= 2 (got {shortest_m}, {longest_m}, {wheelbase_m}, '
+                         f'{points_per_cycle})')
+    span = 1.0 / shortest_m - 1.0 / longest_m
+    n = max(4, int(math.ceil(span * wheelbase_m * points_per_cycle)) + 1)
+    return 1.0 / np.linspace(1.0 / longest_m, 1.0 / shortest_m, n)
+
+
+def _wheelset_offsets(vehicle: str) -> np.ndarray:
+    from rail_sim.vehicle import build_vehicle
+    from rail_sim.vehicle_data import load_vehicle
+    return np.sort(np.asarray(build_vehicle(load_vehicle(vehicle)).ws_offset_m, dtype=float))
+
+
+def measure_corrugation_gain(vehicle: str, speed_kmh: float, wavelength_m: float,
+                             depth_mm: float = 0.07, window_length_m: float = 20.0,
+                             sampling_hz: float = 10_000.0, rear_offset_m: float | None = None
+                             ) -> tuple[tuple[int, ...], np.ndarray]:
+    """One calibration run: ``G_w`` of every wheelset at one speed and wavelength.
+
+    The corrugation starts 5 m into the track (no irregularity); each wheelset's amplitude at
+    ``V / lambda`` is measured over the window that starts 10 m into the corrugation (the
+    transient of entering it has decayed), in the way the features do. The track is long enough
+    for the last wheelset (``rear_offset_m`` behind the first; from the vehicle when None) to
+    cover the window.
+
+    Returns
+    -------
+    (wheelset numbers, G of each in (m/s^2) per metre of depth)
+    """
+    from rail_features.corrugation import amplitude_at
+    from rail_sim.dataset.sweep import RUN_START_M
+    from rail_sim.simulate import SimulationConfig, simulate
+
+    rear = float(_wheelset_offsets(vehicle)[-1]) if rear_offset_m is None else rear_offset_m
+    length = window_length_m + 15.0 + rear + 1.0
+    cfg = SimulationConfig(
+        vehicle=vehicle, speed_kmh=float(speed_kmh), length_m=length, start_m=RUN_START_M,
+        psd='none', rate_hz=sampling_hz,
+        defects=({'type': 'rail_corrugation', 'start_m': RUN_START_M + 5.0,
+                  'length_m': length - 5.0, 'wavelength_m': float(wavelength_m),
+                  'depth_mm': float(depth_mm), 'rail': 'both'},))
+    res = simulate(cfg)
+    v = cfg.speed_m_s
+    lo = RUN_START_M + 15.0
+    gains = []
+    for w in range(res.n_wheelsets):
+        m = res.mileage_m[w]
+        sel = (m >= lo) & (m < lo + window_length_m)
+        if sel.sum() < 64:
+            raise ValueError(f'calibration run too short for wheelset {w + 1}')
+        gains.append(amplitude_at(res.acc_vertical[w, sel], res.rate_hz, v / wavelength_m)
+                     / (1e-3 * depth_mm))
+    return tuple(range(1, res.n_wheelsets + 1)), np.asarray(gains)
+
+
+def _speed_row(args: tuple) -> np.ndarray:
+    vehicle, v_kmh, lams, depth_mm, window_m, rear = args
+    return np.stack([measure_corrugation_gain(vehicle, v_kmh, lam, depth_mm, window_m,
+                                              rear_offset_m=rear)[1]
+                     for lam in lams], axis=-1)  # (n_wheelsets, n_wavelengths)
+
+
+def simulate_corrugation_gain(vehicle: str = 'CRH3',
+                              speeds_kmh: Sequence[float] = (200, 240, 280, 320, 360, 400),
+                              wavelength_range_m: tuple[float, float] = (0.06, 0.20),
+                              points_per_cycle: int = 10, depth_mm: float = 0.07,
+                              window_length_m: float = 20.0, workers: int = 1,
+                              progress: bool = True) -> CorrugationGain:
+    """The corrugation gain of a vehicle by simulation (module docstring).
+
+    The bogie wheelbase for the wavelength grid is the smallest spacing of the vehicle's
+    wheelsets. Cost: one ~0.3 s run per grid point (6 speeds x 300 wavelengths by default,
+    about 5 min on 2 cores).
+    """
+    from tqdm.auto import tqdm
+
+    offsets = _wheelset_offsets(vehicle)
+    wheelbase = float(np.min(np.diff(offsets)))
+    lams = wavelength_grid(*wavelength_range_m, wheelbase, points_per_cycle)
+    speeds = sorted(float(v) for v in speeds_kmh)
+    jobs = [(vehicle, v, lams, depth_mm, window_length_m, float(offsets[-1])) for v in speeds]
+    bar = tqdm(total=len(jobs), desc=f'corrugation gain ({vehicle}, {len(lams)} wavelengths)',
+               unit='speed', disable=not progress)
+    rows = []
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            for row in pool.map(_speed_row, jobs):
+                rows.append(row)
+                bar.update()
+    else:
+        for job in jobs:
+            rows.append(_speed_row(job))
+            bar.update()
+    bar.close()
+    g = np.stack(rows, axis=1)  # (n_wheelsets, n_speeds, n_wavelengths)
+    if np.any(~(g > 0)):
+        raise ValueError('simulated corrugation gain has non-positive values')
+    return CorrugationGain(vehicle, tuple(range(1, g.shape[0] + 1)),
+                           tuple(v / 3.6 for v in speeds), tuple(float(x) for x in lams),
+                           np.log(g), float(depth_mm))
 
 
 def append_depth_estimate(X: Any, names: Sequence[str], wheelset: Any,
@@ -201,5 +292,5 @@ def append_depth_estimate(X: Any, names: Sequence[str], wheelset: Any,
         raise ValueError(f'X: {X.shape[1]} columns for {len(names)} names')
     iv, il, ia = (_column(names, n) for n in ('speed_mps', 'wavelength_m', 'amplitude_mps2'))
     w = np.broadcast_to(np.asarray(wheelset), (X.shape[0],))
-    depth = gain.depth_mm(X[:, ia], X[:, iv], X[:, il], w)
+    depth = gain.depth_mm_of(X[:, ia], X[:, iv], X[:, il], w)
     return np.column_stack([X, depth]), tuple(names) + (DEPTH_ESTIMATE_NAME,)

@@ -323,6 +323,29 @@ def write_report(ev: Stage1Evaluation, data: TrainingData, models: Any, out_dir:
     fig.savefig(out / 'dci_vs_depth.png', dpi=110)
     plt.close(fig)
 
+    # the depth estimate classifier 1 leans on, against the true depth (held-out speeds marked)
+    gain = getattr(models, 'corrugation_gain', None)
+    if gain is not None:
+        from rail_detect.stage1_model import with_depth_estimate
+        t = with_depth_estimate(data.fea1, gain)
+        corr = np.isin(t.label.astype(str), ['1', '2', '3']) & (t.degree > 0)
+        held = group_split(t.speed_kmh, ev.test_speeds_kmh)
+        fig, ax = plt.subplots(figsize=(5.5, 4))
+        for sel, name, colour in ((corr & ~held, 'training speeds', 'tab:blue'),
+                                  (corr & held, 'held-out speeds', 'tab:red')):
+            if sel.any():
+                ax.scatter(t.degree[sel], t.X[sel, -1], s=8, alpha=0.5, color=colour, label=name)
+        ax.plot([0.03, 0.11], [0.03, 0.11], 'k--', lw=0.8, label='estimate = depth')
+        for b in (0.055, 0.085):
+            ax.axvline(b, color='0.7', lw=0.8)
+        ax.set_xlabel('corrugation depth (mm)')
+        ax.set_ylabel('depth estimate A / G(V, f) (mm)')
+        ax.set_title('depth estimate of classifier 1 (level bounds grey)', fontsize=9)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / 'depth_estimate_vs_depth.png', dpi=110)
+        plt.close(fig)
+
     # Fig. 10: VDI vs LDI
     t = data.fea2
     fig, ax = plt.subplots(figsize=(5.5, 4))
@@ -398,6 +421,14 @@ def write_report(ev: Stage1Evaluation, data: TrainingData, models: Any, out_dir:
     L.append('\n![confusion matrices](confusion_matrices.png)\n')
     L.append('## Indices\n')
     L.append('![DCI vs depth](dci_vs_depth.png) ![VDI vs LDI](vdi_vs_ldi.png)\n')
+    gain = getattr(models, 'corrugation_gain', None)
+    if gain is not None:
+        L.append('Classifier 1 also receives the depth estimate `A / G_w(V, f)`: the window\'s '
+                 'amplitude at the corrugation frequency over the corrugation gain of its wheelset '
+                 'position fitted on the corrugated training windows (`rail_detect.corrugation_gain`; '
+                 f'training residual {100 * gain.residual_std:.1f} % in depth). '
+                 'DCI and H1..H9 drift with speed at one depth; the estimate does not.\n')
+        L.append('![depth estimate vs depth](depth_estimate_vs_depth.png)\n')
     L.append('## Localisation and false alarms (held-out runs)\n')
     if loc is None:
         L.append('Not computed (no dataset directory given).\n')

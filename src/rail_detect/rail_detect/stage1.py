@@ -1,6 +1,7 @@
 """Stage 1 of the detector (seed 000 §5.1): nonlinear SVM classifiers of defect type and level.
 
-- Classifier 1: FEA1 = [V, lambda, H1..H9] -> corrugation level (0 none; 1: depth 0.04-0.05 mm;
+- Classifier 1: FEA1 = [V, lambda, H1..H9, A(f_m)] (+ the depth estimate of
+  :mod:`rail_detect.corrugation_gain`) -> corrugation level (0 none; 1: depth 0.04-0.05 mm;
   2: 0.06-0.08 mm; 3: 0.09-0.1 mm).
 - Classifier 2: FEA2 = [V, EIV, T1V..T12V, EIL, T1L..T12L] -> normal, fastener looseness,
   CA mortar disengagement.

@@ -15,7 +15,7 @@ probabilities) with C and gamma chosen by :func:`group_cv_search`, cross-validat
                                         gain, ModelMetadata
 
 Classifier 1 sees FEA1 with the corrugation depth estimate appended
-(:mod:`rail_detect.corrugation_gain`, fitted on the corrugated training windows);
+(:mod:`rail_detect.corrugation_gain`, the vehicle's gain simulated by rail_sim);
 :meth:`Stage1Models.fea1_input` builds that input from FEA1 rows and their wheelset positions.
 
 Every file carries :class:`~rail_detect.model_store.ModelMetadata` (feature names, the training
@@ -35,8 +35,7 @@ import numpy as np
 
 from rail_detect.model_store import (FORMAT_MARKER, FORMAT_VERSION, ModelFileError, ModelMetadata,
                                      load_sklearn_model, save_sklearn_model)
-from rail_detect.corrugation_gain import (DEPTH_ESTIMATE_NAME, CorrugationGain,
-                                          append_depth_estimate, fit_corrugation_gain)
+from rail_detect.corrugation_gain import DEPTH_ESTIMATE_NAME, CorrugationGain, append_depth_estimate
 from rail_detect.rules import DipCalibration, WheelFlatThresholds
 from rail_detect.stage1 import CORRUGATION_LEVELS, SUPPORT_CLASSES, SVMDefectClassifier
 
@@ -299,7 +298,7 @@ def group_cv_search(X: np.ndarray, y: np.ndarray, groups: np.ndarray,
 
 
 def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibration | None = None,
-                 depth_estimate: bool = True, random_state: int = 0,
+                 corrugation_gain: CorrugationGain | None = None, random_state: int = 0,
                  n_jobs: int | None = None) -> tuple[Stage1Models, dict]:
     """Fit both classifiers on the training groups of ``data`` and the rules on healthy twins.
 
@@ -315,10 +314,10 @@ def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibra
     dip : DipCalibration, optional
         Stored as is (see ``training_data.simulate_dip_calibration`` and
         ``rules.fit_dip_calibration``).
-    depth_estimate : bool
-        Fit the corrugation gain on the corrugated training windows (their ``degree`` is the
-        depth in mm) and give classifier 1 the depth estimate (:func:`fit_gain_on_training`);
-        False trains classifier 1 on FEA1 alone.
+    corrugation_gain : CorrugationGain, optional
+        The vehicle's corrugation gain (``corrugation_gain.simulate_corrugation_gain``); when
+        given, classifier 1 is trained on FEA1 + the depth estimate and the gain is stored;
+        None trains classifier 1 on FEA1 alone.
 
     Returns
     -------
@@ -328,7 +327,7 @@ def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibra
     from rail_detect.training_data import group_split
 
     models, split, search = {}, {}, {}
-    gain = fit_gain_on_training(data.fea1, test_speeds_kmh) if depth_estimate else None
+    gain = corrugation_gain
     for key, table in (('classifier1', with_depth_estimate(data.fea1, gain)),
                        ('classifier2', data.fea2)):
         test = group_split(table.speed_kmh, test_speeds_kmh)
@@ -356,27 +355,6 @@ def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibra
                                  'search': search},
                           corrugation_gain=gain)
     return bundle, split
-
-
-def fit_gain_on_training(fea1: Any, test_speeds_kmh: Sequence[float]) -> CorrugationGain:
-    """The corrugation gain from the corrugated (level >= 1) training windows of a fea1 table.
-
-    Raises
-    ------
-    ValueError
-        No corrugated training window (or too few per wheelset position).
-    """
-    from rail_detect.training_data import group_split
-    test = group_split(fea1.speed_kmh, test_speeds_kmh)
-    label = np.asarray(fea1.label).astype(str)
-    corr = fea1.trainable & ~test & np.isin(label, ['1', '2', '3']) & (fea1.degree > 0)
-    if not corr.any():
-        raise ValueError('fea1: no corrugated training window to fit the corrugation gain')
-    names = list(fea1.names)
-    X = fea1.X[corr]
-    return fit_corrugation_gain(X[:, names.index('amplitude_mps2')], fea1.degree[corr],
-                                X[:, names.index('speed_mps')],
-                                X[:, names.index('wavelength_m')], fea1.wheelset[corr])
 
 
 def with_depth_estimate(fea1: Any, gain: CorrugationGain | None) -> Any:

@@ -1,5 +1,5 @@
 # A named feature vector computed over one window of track for one wheelset.
-# names/values carry FEA1 ([speed_mps, wavelength_m, H1..H9]), FEA2 ([speed_mps, EIV, T1V..T12V,
+# names/values carry FEA1 ([speed_mps, wavelength_m, H1..H9, amplitude_mps2]), FEA2 ([speed_mps, EIV, T1V..T12V,
 # EIL, T1L..T12L]) and indices (DCI, VDI, LDI, ...) without a new message type per feature.
 
 # stamp: time of the first sample of the window.

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 FEATURES_CACHE = 'stage1_features.npz'
+GAIN_CACHE = 'stage1_corrugation_gain.json'
 DIP_CACHE = 'stage1_dip_calibration.npz'
 
 
@@ -45,6 +46,9 @@ def _add_stage1(stages: Any) -> None:
                    help=f'features cache (default DATA/{FEATURES_CACHE}; reused when it matches)')
     p.add_argument('--no-dip', action='store_true',
                    help='skip the dipped-joint calibration runs (no dipped-joint reports)')
+    p.add_argument('--no-corrugation-gain', action='store_true',
+                   help="skip the vehicle's simulated corrugation gain (classifier 1 then sees "
+                        "FEA1 without the depth estimate)")
     p.add_argument('--seed', type=int, default=0, help='random state of the classifiers')
     p.add_argument('--no-progress', action='store_true')
     p.set_defaults(func=cmd_stage1)
@@ -126,6 +130,35 @@ def dip_calibration(data: Path, td: Any, test_speeds: list[float], progress: boo
                                h.ptp_speed_mps[keep], h.ptp_vertical_mps2[keep]), runs
 
 
+def corrugation_gain(data: Path, workers: int | None, progress: bool):
+    """The dataset vehicle's simulated corrugation gain (cached in DATA/GAIN_CACHE)."""
+    import json
+
+    from rail_detect.corrugation_gain import CorrugationGain, simulate_corrugation_gain
+    from rail_detect.training_data import default_workers
+
+    vehicles = json.loads((data / 'manifest.json').read_text()).get('sweep', {}).get('vehicles')
+    if not vehicles or len(vehicles) != 1:
+        raise ValueError(f'the corrugation gain needs a dataset of one vehicle type, got '
+                         f'{vehicles}; use --no-corrugation-gain')
+    cache = data / GAIN_CACHE
+    if cache.is_file():
+        try:
+            gain = CorrugationGain.from_dict(json.loads(cache.read_text()))
+            if gain.vehicle == vehicles[0]:
+                print(f'corrugation gain: reusing {cache}')
+                return gain
+        except (KeyError, TypeError, ValueError, json.JSONDecodeError):
+            pass
+    gain = simulate_corrugation_gain(vehicles[0], workers=workers or default_workers(),
+                                     progress=progress)
+    try:
+        cache.write_text(json.dumps(gain.to_dict()))
+    except OSError:
+        pass
+    return gain
+
+
 def cmd_stage1(args: argparse.Namespace) -> int | str:
     from rail_detect.evaluation import evaluate_stage1
     from rail_detect.stage1_model import train_stage1
@@ -140,8 +173,12 @@ def cmd_stage1(args: argparse.Namespace) -> int | str:
         dip = None
         if not args.no_dip:
             dip, _ = dip_calibration(args.data, td, args.test_speeds, not args.no_progress)
+        gain = None
+        if not args.no_corrugation_gain:
+            gain = corrugation_gain(args.data, args.workers, not args.no_progress)
         print('fitting classifier 1 and classifier 2 (cross-validated C, gamma) ...')
-        models, _ = train_stage1(td, args.test_speeds, dip=dip, random_state=args.seed)
+        models, _ = train_stage1(td, args.test_speeds, dip=dip, corrugation_gain=gain,
+                                 random_state=args.seed)
         ev = evaluate_stage1(models, td, None, args.test_speeds, random_state=args.seed)
     except ValueError as exc:
         return f'railmon train: {exc}'
