@@ -194,3 +194,17 @@ def test_support_windows_of_a_flat_wheelset_do_not_count(models):
         crest_factor=np.full(6, 6.0), wfi=np.full(6, 40.0)))
     assert [d.defect_type for d in flat] == ['wheel_flat']
     assert run(det, recs) == []
+
+
+def test_a_dip_every_wheelset_agrees_on_wins_over_a_support_call(models):
+    """Classifier 2 calls a dipped joint's impact a CA void (it never saw dips): a candidate whose
+    four wheelsets give the same peak-to-peak is a rail-surface impact and is reported as the
+    dip; a candidate whose wheelsets disagree (CV 0.29 here) stays a support defect."""
+    rng = np.random.default_rng(9)
+    supp = pass_over({3: 'ca_mortar_disengagement'}, 'fea2', 10, 5.0, rng)  # 1015-1020
+    for over, expected in (((1, 2, 3, 4), ('dipped_joint', 1015.0)),
+                           ((1, 2, 3), ('ca_mortar_disengagement', 1015.0))):
+        recs = sorted(supp + _dip_records({3: 90.0}, n_cells=10, over=over),
+                      key=lambda r: r.mileage_end_m)
+        reports = run(StreamingDetector(models), recs)
+        assert [(d.defect_type, d.mileage_start_m) for d in reports] == [expected]

@@ -14,9 +14,10 @@ published again (an update), never a second id.
 * support ``indices`` windows -> the dipped-joint rule (:func:`rail_detect.rules.judge_dip`):
   a cell is a dip candidate when more than half of the wheelsets exceed the healthy
   peak-to-peak threshold (a wheel flat raises one wheelset only); the angle is the median of
-  their estimates. A candidate inside a corrugated stretch, or in a cell classifier 2 calls a
-  support defect, is dropped (corrugation and support defects raise the peak-to-peak too), so a
-  candidate waits until the corrugation window over it is decided.
+  their estimates. A candidate inside a corrugated stretch is dropped, and so is one in a cell
+  classifier 2 calls a support defect unless its wheelsets agree (corrugation and CA voids raise
+  the peak-to-peak too, but a void's varies from wheelset to wheelset); a candidate waits until
+  the corrugation window over it is decided.
 * wheel revolutions -> :class:`~rail_detect.rules.WheelFlatRule` per wheel (wheelset, side).
   Once a wheelset is judged flat, its fea2 windows count as normal for classifier 2: a flat
   hits the rail once per revolution and raises the vertical energy index (EIV) of that
@@ -70,6 +71,14 @@ class DetectorConfig:
         the speed) belong to the impact's ringing and count as normal for classifier 2.
         0.15 s (12.5 m at 300 km/h) was set after the demo showed a false CA two windows
         after its dipped joint; the axle-box response of an impact decays over ~0.1 s.
+    dip_max_spread : float
+        A dip candidate whose wheelsets' peak-to-peak values agree within this coefficient of
+        variation is a dipped joint even where classifier 2 calls the cell a support defect
+        (and the cell's support windows count as normal). A rail-surface defect gives every
+        wheelset the same impact; a CA void's response depends on the slab's state. Set from
+        the training data: CV <= 0.032 on the simulated dips of the calibration (2 to 4
+        wheelsets, 250-350 km/h), >= 0.07 (median 0.24) on the 58 CA-void cells of the
+        520-run sweep where >= 3 wheelsets exceed the dip threshold.
     fusion : {'vote', 'probability'}
         ``'vote'``: each window counts with the SVM's decision (``predict``), a cell's class is
         the wheelsets' majority and its confidence the vote fraction. ``'probability'``: the
@@ -90,6 +99,7 @@ class DetectorConfig:
     wheel_min_fraction: float = 0.6
     fusion: str = 'vote'
     dip_ringing_s: float = 0.15
+    dip_max_spread: float = 0.05
 
     def __post_init__(self) -> None:
         if self.fusion not in ('vote', 'probability'):
@@ -157,6 +167,7 @@ class StreamingDetector:
         self._dip_info: dict[int, tuple[float, int, dict]] = {}
         self._supp_pending: list[WindowResult] = []
         self._dip_keys: set[int] = set()  # support cells holding a dip candidate
+        self._dip_uniform: set[int] = set()  # ... whose wheelsets agree (a rail-surface impact)
         self._speed_mps = 0.0
         self._ids: dict[tuple[str, int], str] = {}
         self._wheel_reported: dict[tuple[int, str], tuple[str, int]] = {}
@@ -383,6 +394,9 @@ class StreamingDetector:
         if len(angles) >= needed:
             self._dip_pending.append((key, cell, float(np.median(angles)), len(angles)))
             self._dip_keys.add(key)
+            p2p = np.asarray(list(cell.results.values()), dtype=float)
+            if p2p.std() <= self.config.dip_max_spread * p2p.mean():
+                self._dip_uniform.add(key)
 
     def _corr_cells_over(self, start: float, end: float) -> range:
         hop = self.config.corrugation_hop_m
@@ -397,8 +411,9 @@ class StreamingDetector:
         """Pass fea2 windows to the span tracker once the corrugation over them is decided.
 
         Classifier 2 never saw corrugated rail, dipped joints or flat wheels (its training runs
-        are support defects and healthy twins): inside a corrugated stretch, in the windows after
-        a dip candidate within ``dip_ringing_s`` (the impact's ringing), and for a wheelset judged
+        are support defects and healthy twins): inside a corrugated stretch, in a cell whose dip
+        candidate all wheelsets agree on (``dip_max_spread``) and in the windows after a dip
+        candidate within ``dip_ringing_s`` (the impact's ringing), and for a wheelset judged
         flat, its windows count as normal.
         """
         out: list[Defect] = []
@@ -411,7 +426,11 @@ class StreamingDetector:
                 keep.append(res)
                 continue
             key = _cell_key(res.mileage_start_m, self.config.support_hop_m)
-            ringing = key not in self._dip_keys and any(
+            if not final and key in self._dip_cells and not self._past_horizon(
+                    res.mileage_end_m):
+                keep.append(res)  # the dip rule has not judged this cell yet
+                continue
+            ringing = key in self._dip_uniform or key not in self._dip_keys and any(
                 key - j in self._dip_keys for j in range(1, 1 + max(1, int(math.ceil(
                     self.config.dip_ringing_s * self._speed_mps / self.config.support_hop_m)))))
             flat = res.wheelset in self._flat_wheelsets
@@ -435,7 +454,7 @@ class StreamingDetector:
             corrugated = any(self._corr_decided.get(c, False) for c in cells)
             supp = self._supp_cells.get(key, [])
             support_defect = bool(supp) and sum(s != 'normal' for s in supp) > len(supp) / 2
-            if corrugated or support_defect:
+            if corrugated or (support_defect and key not in self._dip_uniform):
                 continue
             conf = n / max(len(cell.results), 1)
             res = WindowResult(0, cell.start, cell.end, ('normal', 'dipped_joint'),
