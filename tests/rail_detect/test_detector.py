@@ -208,3 +208,14 @@ def test_a_dip_every_wheelset_agrees_on_wins_over_a_support_call(models):
                       key=lambda r: r.mileage_end_m)
         reports = run(StreamingDetector(models), recs)
         assert [(d.defect_type, d.mileage_start_m) for d in reports] == [expected]
+
+
+def test_a_uniform_dip_at_the_edge_of_a_support_defect_stays_the_support_defect(models):
+    rng = np.random.default_rng(10)
+    supp = pass_over({2: 'ca_mortar_disengagement', 3: 'ca_mortar_disengagement'}, 'fea2', 10,
+                     5.0, rng)
+    recs = sorted(supp + _dip_records({3: 90.0}, n_cells=10, over=(1, 2, 3, 4)),
+                  key=lambda r: r.mileage_end_m)
+    reports = run(StreamingDetector(models), recs)
+    assert [(d.defect_type, d.mileage_start_m, d.mileage_end_m) for d in reports] == [
+        ('ca_mortar_disengagement', 1010.0, 1020.0)]

@@ -74,7 +74,8 @@ class DetectorConfig:
     dip_max_spread : float
         A dip candidate whose wheelsets' peak-to-peak values agree within this coefficient of
         variation is a dipped joint even where classifier 2 calls the cell a support defect
-        (and the cell's support windows count as normal). A rail-surface defect gives every
+        (and the cell's support windows count as normal), unless the cell before it is a
+        support defect (the far edge of a CA void can ring as uniformly as a dip). A rail-surface defect gives every
         wheelset the same impact; a CA void's response depends on the slab's state. Set from
         the training data: CV <= 0.032 on the simulated dips of the calibration (2 to 4
         wheelsets, 250-350 km/h), >= 0.07 (median 0.24) on the 58 CA-void cells of the
@@ -395,7 +396,10 @@ class StreamingDetector:
             self._dip_pending.append((key, cell, float(np.median(angles)), len(angles)))
             self._dip_keys.add(key)
             p2p = np.asarray(list(cell.results.values()), dtype=float)
-            if p2p.std() <= self.config.dip_max_spread * p2p.mean():
+            before = self._supp_cells.get(key - 1, [])
+            after_support_defect = bool(before) and sum(
+                c != 'normal' for c in before) > len(before) / 2
+            if p2p.std() <= self.config.dip_max_spread * p2p.mean() and not after_support_defect:
                 self._dip_uniform.add(key)
 
     def _corr_cells_over(self, start: float, end: float) -> range:

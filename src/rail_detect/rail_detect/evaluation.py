@@ -423,11 +423,13 @@ def write_report(ev: Stage1Evaluation, data: TrainingData, models: Any, out_dir:
     L.append('![DCI vs depth](dci_vs_depth.png) ![VDI vs LDI](vdi_vs_ldi.png)\n')
     gain = getattr(models, 'corrugation_gain', None)
     if gain is not None:
-        L.append('Classifier 1 also receives the depth estimate `A / G_w(V, f)`: the window\'s '
-                 'amplitude at the corrugation frequency over the corrugation gain of its wheelset '
-                 'position fitted on the corrugated training windows (`rail_detect.corrugation_gain`; '
-                 f'training residual {100 * gain.residual_std:.1f} % in depth). '
-                 'DCI and H1..H9 drift with speed at one depth; the estimate does not.\n')
+        L.append('Classifier 1 also receives the depth estimate `A / G_w(V, lambda)`: the '
+                 'window\'s amplitude at the corrugation frequency over the corrugation gain of '
+                 f'its wheelset position, simulated for {gain.vehicle} by rail_sim '
+                 f'({len(gain.speeds_mps)} speeds x {len(gain.wavelengths_m)} wavelengths '
+                 f'{min(gain.wavelengths_m):.3f}-{max(gain.wavelengths_m):.3f} m, no labelled '
+                 'data; `rail_detect.corrugation_gain`). DCI and H1..H9 drift with speed at one '
+                 'depth; the estimate does not.\n')
         L.append('![depth estimate vs depth](depth_estimate_vs_depth.png)\n')
     L.append('## Localisation and false alarms (held-out runs)\n')
     if loc is None:

@@ -229,6 +229,12 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     print()
     if not reports:
         print('no defect reports')
+    else:  # the latest version of each report: spans grow and levels change by updates
+        print(f'final reports ({len(reports)}, the latest update of each):')
+        print(HEADER)
+        for d in sorted(reports.values(), key=lambda r: (r.mileage_start_m, r.defect_type)):
+            print(_row(d))
+        print()
     if truth:
         score = score_reports(list(reports.values()), truth[-1])
         print('comparison with the ground truth:')
