@@ -1,4 +1,4 @@
-# The small sweep the shipped stage-1 models (src/rail_detect/models) are trained on: 260 runs
+# A small sweep (260 runs; the shipped stage-1 models use sweep_stage1_medium.yaml, 520 runs)
 # (seed 000's sweep has 75600). One vehicle (CRH3) and one irregularity PSD (Chinese
 # high-speed), five speeds and two irregularity seeds per speed, so that evaluation can hold out
 # whole speeds with their seeds (`railmon train stage1 --test-speeds 325`).
