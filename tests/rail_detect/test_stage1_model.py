@@ -261,3 +261,17 @@ def test_depth_estimate_carries_classifier1_to_an_unseen_speed(tmp_path):
             mileage_end_m=20.0, speed_mps=float(td.fea1.speed_mps[row]), feature_set='fea1'))
     assert det.windows_seen['fea1'] == 2 and det.windows_rejected == 1
     assert 'wheelset' in det.last_error and '[9]' in det.last_error
+    # a corrugation report carries the median depth estimate of its windows as evidence
+    rows = [int(np.flatnonzero(split['fea1'] & (td.fea1.degree == 0.09) & (td.fea1.wheelset == w)
+                               & np.isclose(td.fea1.X[:, 1], 0.13))[0]) for w in (1, 2, 3, 4)]
+    det = StreamingDetector(back)
+    seen = []
+    for start in (1000.0, 1020.0):
+        for row in rows:
+            seen += det.on_track_features(TrackFeatureVector(
+                names=tuple(FEA1_NAMES), values=td.fea1.X[row], wheelset=int(td.fea1.wheelset[row]),
+                mileage_start_m=start, mileage_end_m=start + 20.0,
+                speed_mps=float(td.fea1.speed_mps[row]), feature_set='fea1'))
+    final = [d for d in seen + det.flush() if d.defect_type == 'rail_corrugation']
+    assert final and final[-1].severity_level == 3
+    assert final[-1].evidence['depth_estimate_mm'] == pytest.approx(0.09, rel=0.03)

@@ -8,7 +8,8 @@ published again (an update), never a second id.
 
 * ``fea1`` windows -> classifier 1 -> P(corrugated) = 1 - P(level 0), fused over the wheelsets
   and merged into spans by :class:`~rail_detect.localisation.SpanTracker`; a span's level is the
-  arg-max of the level probabilities (1..3) averaged over its windows.
+  arg-max of the level probabilities (1..3) averaged over its windows, and its evidence carries
+  ``depth_estimate_mm``, the median depth estimate of its corrugated windows (with a gain).
 * ``fea2`` windows -> classifier 2 -> normal / fastener looseness / CA mortar disengagement,
   fused and merged the same way (one tracker per feature set).
 * support ``indices`` windows -> the dipped-joint rule (:func:`rail_detect.rules.judge_dip`):
@@ -159,7 +160,8 @@ class StreamingDetector:
                                     c.wheel_min_fraction)
         self._c1_classes = [int(k) for k in models.classifier1.classes_]
         self._c2_classes = tuple(str(k) for k in models.classifier2.classes_)
-        self._level_probs: deque = deque(maxlen=4096)  # (start, end, probs over levels 1..3)
+        # (start, end, probs over levels 1..3, depth estimate mm or NaN) per fea1 window
+        self._level_probs: deque = deque(maxlen=4096)
         self._corr_cells: dict[int, list[float]] = {}   # corrugation cell -> P(corrugated)
         self._corr_decided: dict[int, bool] = {}        # cell -> corrugated?
         self._supp_cells: dict[int, str] = {}           # support cell -> fused label
@@ -227,7 +229,9 @@ class StreamingDetector:
             p0 = float(p[self._c1_classes.index(0)]) if 0 in self._c1_classes else 0.0
             levels = np.array([float(p[self._c1_classes.index(k)]) if k in self._c1_classes
                                else 0.0 for k in (1, 2, 3)])
-            self._level_probs.append((vec.mileage_start_m, vec.mileage_end_m, levels))
+            depth = (float(x[0, -1]) if self.models.corrugation_gain is not None and p0 < 0.5
+                     else math.nan)
+            self._level_probs.append((vec.mileage_start_m, vec.mileage_end_m, levels, depth))
             key = _cell_key(vec.mileage_start_m, self.config.corrugation_hop_m)
             cell = self._corr_cells.setdefault(key, [])
             cell.append(1.0 - p0)
@@ -331,8 +335,10 @@ class StreamingDetector:
             degree, unit, level, evidence = math.nan, '', 1, {'cells': float(span.n_cells)}
             stage = 'svm'
             if label == 'rail_corrugation':
-                level, probs = self._corr_level(span)
+                level, probs, depth = self._corr_level(span)
                 evidence.update({f'p_level_{k}': float(v) for k, v in zip((1, 2, 3), probs)})
+                if math.isfinite(depth):
+                    evidence['depth_estimate_mm'] = depth
             elif label == 'dipped_joint':
                 stage = 'rule'
                 angle, lvl, evid = self._dip_info.get(span.span_id, (math.nan, 1, {}))
@@ -345,11 +351,15 @@ class StreamingDetector:
             out.append(self._record(d))
         return out
 
-    def _corr_level(self, span: DefectSpan) -> tuple[int, np.ndarray]:
-        sel = [p for s, e, p in self._level_probs
-               if s < span.mileage_end_m - 1e-9 and e > span.mileage_start_m + 1e-9]
-        mean = np.mean(sel, axis=0) if sel else np.array([1.0, 0.0, 0.0])
-        return int(np.argmax(mean)) + 1, mean / max(mean.sum(), 1e-12)
+    def _corr_level(self, span: DefectSpan) -> tuple[int, np.ndarray, float]:
+        """Level, level probabilities and the median depth estimate (mm; NaN without a gain)
+        of the fea1 windows over a span."""
+        over = [(p, d) for s, e, p, d in self._level_probs
+                if s < span.mileage_end_m - 1e-9 and e > span.mileage_start_m + 1e-9]
+        mean = np.mean([p for p, _ in over], axis=0) if over else np.array([1.0, 0.0, 0.0])
+        depths = [d for _, d in over if math.isfinite(d)]
+        depth = float(np.median(depths)) if depths else math.nan
+        return int(np.argmax(mean)) + 1, mean / max(mean.sum(), 1e-12), depth
 
     # corrugation cells decide whether a dip candidate is a corrugation response
     def _decide_corr_cell(self, key: int) -> None:
