@@ -251,6 +251,9 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
                 if true in t.params:
                     err += (f'  degree {r.degree:.3g} {r.degree_unit} ({r.stage}; true '
                             f'{t.params[true]:.3g})')
+            depth = r.evidence.get('depth_estimate_mm') if r is not None else None
+            if o.kind == 'hit' and depth is not None:
+                err += f', stage-1 depth estimate {depth:.3f} mm'
             print(f'  {o.kind:<12} {what:<24} {where}{err}')
         print(f'  {score.hits} hit, {score.misses} missed, {score.false_alarms} false alarm, '
               f'{score.duplicates} duplicate')
