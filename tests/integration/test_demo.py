@@ -49,9 +49,10 @@ def demo(tmp_path_factory):
 
 
 def _rows(text: str) -> set[tuple[str, str]]:
-    """(defect type, mileage column) of the printed report rows."""
+    """(defect type, mileage column) of the report rows printed as the train runs (before the
+    final table of latest updates)."""
     out = set()
-    for line in text.splitlines():
+    for line in text.split('final reports (')[0].splitlines():
         m = re.match(r'^(rail_corrugation|fastener_looseness|ca_mortar_disengagement|'
                      r'dipped_joint|wheel_flat)\s+(.{28})', line)
         if m:

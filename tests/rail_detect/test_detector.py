@@ -153,9 +153,10 @@ def test_support_defect_inside_corrugation_is_not_reported(models):
 
 
 def test_support_reports_come_before_the_end_without_corrugation_windows(models):
-    # no fea1 in the stream: a support defect is reported once the train is horizon_m past it
+    # no fea1 (and no wheel revolutions) in the stream: a support defect is reported once the
+    # train is horizon_m (and wheel_wait_m) past it
     rng = np.random.default_rng(7)
-    det = StreamingDetector(models, DetectorConfig(horizon_m=30.0))
+    det = StreamingDetector(models, DetectorConfig(horizon_m=30.0, wheel_wait_m=30.0))
     early = []
     for r in pass_over({2: 'fastener_looseness'}, 'fea2', 12, 5.0, rng):
         early += det.on_track_features(r)
@@ -219,3 +220,30 @@ def test_a_uniform_dip_at_the_edge_of_a_support_defect_stays_the_support_defect(
     reports = run(StreamingDetector(models), recs)
     assert [(d.defect_type, d.mileage_start_m, d.mileage_end_m) for d in reports] == [
         ('ca_mortar_disengagement', 1010.0, 1020.0)]
+
+
+def test_support_windows_wait_for_the_wheel_rule_to_judge_every_wheelset(models):
+    """The features node sends a wheel's revolutions in long records, so they can arrive after
+    the support windows they cover: the windows wait (up to wheel_wait_m) for the wheel-flat rule
+    to judge every wheelset past them, and then the flat wheelset does not vote."""
+    rng = np.random.default_rng(4)
+    recs = pass_over({}, 'fea2', 10, 5.0, rng)
+    for r in recs:  # wheelsets 1, 2 and 3 call cells 3-4 CA: 3 of 4 votes
+        if r.wheelset in (1, 2, 3) and 1015.0 <= r.mileage_start_m < 1025.0:
+            r.values[:] = -5.0 + 0.3 * rng.standard_normal(r.values.size)
+    period = 2.7 / SPEED_MPS
+    mil = 990.0 + 2.7 * np.arange(30)  # to 1068 m
+    wheels = [WheelRevolutions(wheelset=w, side='left', revolution_period_s=period, mileage_m=mil,
+                               rms=np.full(30, 5.0), crest_factor=np.full(30, 6.0 if w == 2 else 2.1),
+                               wfi=np.full(30, 40.0 if w == 2 else 5.5)) for w in (1, 2, 3, 4)]
+    for wait, expected in ((250.0, []), (0.0, ['ca_mortar_disengagement'])):
+        det = StreamingDetector(models, DetectorConfig(wheel_window_revolutions=6, horizon_m=30.0,
+                                                       wheel_wait_m=wait))
+        out = []
+        for r in recs:
+            out += det.on_track_features(r)
+        for rev in wheels:  # late: after every support window
+            out += det.on_wheel_revolutions(rev)
+        out += det.flush()
+        ids = {d.defect_id: d.defect_type for d in out if d.defect_type != 'wheel_flat'}
+        assert sorted(ids.values()) == expected

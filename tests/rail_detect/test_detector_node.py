@@ -43,7 +43,9 @@ def test_feature_stream_becomes_reports_and_diagnostics(ros, model_dir):
     from rail_msgs_py import qos, topics
     from rail_msgs_py.codecs import defect_from_msg, track_features_to_msg
 
-    det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir))])
+    # no wheel revolutions in this stream: support windows need not wait for the wheel rule
+    det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
+                                            Parameter('wheel_wait_m', value=0.0)])
     src = ros.create_node('feature_source')
     pub = src.create_publisher(TrackFeatures, topics.TRACK_FEATURES, qos.DATA.to_rclpy())
     ex = SingleThreadedExecutor()

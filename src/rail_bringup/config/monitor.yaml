@@ -38,6 +38,7 @@ detector:
     min_confidence: 0.6                # fused vote fraction a defect cell needs (3 of 4 wheelsets)
     max_gap_cells: 1                   # normal windows tolerated inside one defect span
     min_cells: 1                       # defect windows before a span is reported
+    wheel_wait_m: 250.0                # support windows wait for the wheel-flat rule (m; 0 = no wait)
     degree_model_path: ''              # stage-2/3 degree models; '' = shipped; 'none' = no degrees
     reference_bag: ''                  # normal-condition bag of the line (as features'); '' = none
     degree_stage2_vehicles: ''         # e.g. 'CRH3': other vehicles use their stage-3 (MFMM) model

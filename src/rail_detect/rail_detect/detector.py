@@ -81,6 +81,13 @@ class DetectorConfig:
         the training data: CV <= 0.032 on the simulated dips of the calibration (2 to 4
         wheelsets, 250-350 km/h), >= 0.07 (median 0.24) on the 58 CA-void cells of the
         520-run sweep where >= 3 wheelsets exceed the dip threshold.
+    wheel_wait_m : float
+        A fea2 window waits until the wheel-flat rule has judged every wheelset beyond the
+        window's end (so that a flat wheelset never votes on the support condition), but at
+        most until the stream is this far past it (m). The features node sends a wheel's
+        revolutions in records of ``revolution_record_m`` (100 m) and the rule needs 12 of them,
+        so 250 m covers a record and the rule; the cost is a support report up to ~3 s later at
+        300 km/h. 0 disables the wait.
     fusion : {'vote', 'probability'}
         ``'vote'``: each window counts with the SVM's decision (``predict``), a cell's class is
         the wheelsets' majority and its confidence the vote fraction. ``'probability'``: the
@@ -102,6 +109,7 @@ class DetectorConfig:
     fusion: str = 'vote'
     dip_ringing_s: float = 0.15
     dip_max_spread: float = 0.05
+    wheel_wait_m: float = 250.0
 
     def __post_init__(self) -> None:
         if self.fusion not in ('vote', 'probability'):
@@ -175,6 +183,8 @@ class StreamingDetector:
         self._ids: dict[tuple[str, int], str] = {}
         self._wheel_reported: dict[tuple[int, str], tuple[str, int]] = {}
         self._flat_wheelsets: set[int] = set()
+        self._wheel_revs: dict[tuple[int, str], int] = {}   # revolutions seen per wheel
+        self._wheel_judged_m: dict[int, float] = {}          # wheelset -> judged up to (m)
         self._count = 0
         self.latest_mileage_m = math.nan
         self.latest_stamp_ns = 0
@@ -263,12 +273,17 @@ class StreamingDetector:
         if not math.isfinite(speed) or speed <= 0:
             return []
         dec = self._wheel.update(rev.wheelset, rev.side, speed, mil, rev.crest_factor, rev.wfi)
+        key = (int(rev.wheelset), str(rev.side))
+        self._wheel_revs[key] = self._wheel_revs.get(key, 0) + int(mil.size)
+        if self._wheel_revs[key] >= self.config.wheel_window_revolutions:
+            w = int(rev.wheelset)
+            self._wheel_judged_m[w] = max(self._wheel_judged_m.get(w, -math.inf), float(mil[-1]))
         if dec is None:
-            return []
+            return self._release_support()
         key = (dec.wheelset, dec.side)
         state = (f'L{dec.level}', dec.level)
         if self._wheel_reported.get(key) == state:
-            return []  # the same finding: no repeated report
+            return self._release_support()  # the same finding: no repeated report
         self._wheel_reported[key] = state
         self._flat_wheelsets.add(int(dec.wheelset))
         did = self._id('wheel_flat', hash(key))
@@ -281,7 +296,7 @@ class StreamingDetector:
                              'wfi_over_threshold': dec.severity_ratio,
                              'fraction_exceeding': dec.fraction_exceeding},
                    **self._common())
-        return [self._record(d)]
+        return [self._record(d)] + self._release_support()
 
     def flush(self) -> list[Defect]:
         """End of the stream: decide every pending cell and report the open spans."""
@@ -433,6 +448,9 @@ class StreamingDetector:
         out: list[Defect] = []
         keep = []
         normal = np.array([float(c == 'normal') for c in self._c2_classes])
+        # mileage up to which the wheel-flat rule has judged every wheelset (cells stay whole)
+        judged = min(self._wheel_judged_m.get(w, -math.inf)
+                     for w in range(1, self.config.n_wheelsets + 1))
         for res in self._supp_pending:
             cells = self._corr_cells_over(res.mileage_start_m, res.mileage_end_m)
             if not final and not self._past_horizon(res.mileage_end_m) and \
@@ -443,6 +461,10 @@ class StreamingDetector:
             if not final and key in self._dip_cells and not self._past_horizon(
                     res.mileage_end_m):
                 keep.append(res)  # the dip rule has not judged this cell yet
+                continue
+            if (not final and judged < res.mileage_end_m
+                    and res.mileage_end_m > self.latest_mileage_m - self.config.wheel_wait_m):
+                keep.append(res)  # the wheel-flat rule has not judged every wheelset here yet
                 continue
             ringing = key in self._dip_uniform or key not in self._dip_keys and any(
                 key - j in self._dip_keys for j in range(1, 1 + max(1, int(math.ceil(

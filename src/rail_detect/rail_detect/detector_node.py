@@ -14,6 +14,9 @@ min_confidence : float
     Fused vote fraction (or probability) a defect cell needs (default 0.6: 3 of 4 wheelsets).
 max_gap_cells, min_cells : int
     Span merging: normal windows tolerated inside a span (1), windows before a report (1).
+wheel_wait_m : float
+    Support windows wait for the wheel-flat rule to judge every wheelset past them, at most
+    this far (m, default 250; 0 = no wait). See ``DetectorConfig.wheel_wait_m``.
 degree_model_path : str
     Directory of the stage-2 / stage-3 degree models ('' = the shipped ones; 'none' = no degree).
 reference_bag : str
@@ -67,6 +70,7 @@ class DetectorNode(Node):
         self.declare_parameter('min_confidence', 0.6)
         self.declare_parameter('max_gap_cells', 1)
         self.declare_parameter('min_cells', 1)
+        self.declare_parameter('wheel_wait_m', 250.0)
         self.declare_parameter('degree_model_path', '')
         self.declare_parameter('reference_bag', '')
         self.declare_parameter('degree_buffer_m', 1500.0)
@@ -85,7 +89,8 @@ class DetectorNode(Node):
             n_wheelsets=int(self.get_parameter('n_wheelsets').value), support_hop_m=hop,
             corrugation_hop_m=chop, min_confidence=float(self.get_parameter('min_confidence').value),
             max_gap_cells=int(self.get_parameter('max_gap_cells').value),
-            min_cells=int(self.get_parameter('min_cells').value))
+            min_cells=int(self.get_parameter('min_cells').value),
+            wheel_wait_m=float(self.get_parameter('wheel_wait_m').value))
         self.detector = StreamingDetector(self.models, self.config)
         self.degrees = self._degree_attacher()
         self.pub = self.create_publisher(DefectReport, topics.DEFECTS, qos.LATCHED.to_rclpy())
