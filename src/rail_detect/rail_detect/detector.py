@@ -76,8 +76,8 @@ class DetectorConfig:
         A dip candidate whose wheelsets' peak-to-peak values agree within this coefficient of
         variation is a dipped joint even where classifier 2 calls the cell a support defect
         (and the cell's support windows count as normal), unless the cell before it is a
-        support defect (the far edge of a CA void can ring as uniformly as a dip). A rail-surface defect gives every
-        wheelset the same impact; a CA void's response depends on the slab's state. Set from
+        support defect (the far edge of a CA void can ring as uniformly as a dip). A
+        rail-surface defect gives every wheelset the same impact; a CA void's response depends on the slab's state. Set from
         the training data: CV <= 0.032 on the simulated dips of the calibration (2 to 4
         wheelsets, 250-350 km/h), >= 0.07 (median 0.24) on the 58 CA-void cells of the
         520-run sweep where >= 3 wheelsets exceed the dip threshold.
@@ -183,7 +183,6 @@ class StreamingDetector:
         self._ids: dict[tuple[str, int], str] = {}
         self._wheel_reported: dict[tuple[int, str], tuple[str, int]] = {}
         self._flat_wheelsets: set[int] = set()
-        self._wheel_revs: dict[tuple[int, str], int] = {}   # revolutions seen per wheel
         self._wheel_judged_m: dict[int, float] = {}          # wheelset -> judged up to (m)
         self._count = 0
         self.latest_mileage_m = math.nan
@@ -273,11 +272,9 @@ class StreamingDetector:
         if not math.isfinite(speed) or speed <= 0:
             return []
         dec = self._wheel.update(rev.wheelset, rev.side, speed, mil, rev.crest_factor, rev.wfi)
-        key = (int(rev.wheelset), str(rev.side))
-        self._wheel_revs[key] = self._wheel_revs.get(key, 0) + int(mil.size)
-        if self._wheel_revs[key] >= self.config.wheel_window_revolutions:
-            w = int(rev.wheelset)
-            self._wheel_judged_m[w] = max(self._wheel_judged_m.get(w, -math.inf), float(mil[-1]))
+        w = int(rev.wheelset)
+        self._wheel_judged_m[w] = max(self._wheel_judged_m.get(w, -math.inf),
+                                      self._wheel.judged_to_m(rev.wheelset, rev.side))
         if dec is None:
             return self._release_support()
         key = (dec.wheelset, dec.side)

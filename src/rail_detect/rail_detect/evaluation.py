@@ -421,7 +421,6 @@ def write_report(ev: Stage1Evaluation, data: TrainingData, models: Any, out_dir:
     L.append('\n![confusion matrices](confusion_matrices.png)\n')
     L.append('## Indices\n')
     L.append('![DCI vs depth](dci_vs_depth.png) ![VDI vs LDI](vdi_vs_ldi.png)\n')
-    gain = getattr(models, 'corrugation_gain', None)
     if gain is not None:
         L.append('Classifier 1 also receives the depth estimate `A / G_w(V, lambda)`: the '
                  'window\'s amplitude at the corrugation frequency over the corrugation gain of '

@@ -18,6 +18,7 @@ level 1, 0.01 to 0.014 rad level 2, from 0.014 rad level 3 (seed 003's two refer
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import asdict, dataclass, field
 from typing import Any, Sequence
@@ -142,6 +143,12 @@ class WheelFlatRule:
         self.window = window_revolutions
         self.min_fraction = min_fraction
         self._history: dict[tuple[int, str], deque] = {}
+
+    def judged_to_m(self, wheelset: int, side: str) -> float:
+        """Mileage of the latest revolution of a wheel once a full window of them has been
+        judged (m); -inf before."""
+        hist = self._history.get((wheelset, side))
+        return hist[-1][0] if hist is not None and len(hist) >= self.window else -math.inf
 
     def update(self, wheelset: int, side: str, speed_mps: float, mileage_m: Sequence[float],
                crest_factor: Sequence[float], wfi_mps2: Sequence[float]

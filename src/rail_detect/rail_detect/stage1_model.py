@@ -196,6 +196,9 @@ class Stage1Models:
             rules = json.loads(rp.read_text())
         except json.JSONDecodeError as exc:
             raise ModelFileError(f'{rp} is not valid JSON: {exc}') from None
+        if rules.get('format') != FORMAT_MARKER or rules.get('format_version') != FORMAT_VERSION:
+            raise ModelFileError(f'{rp}: not a railmon model file of format version '
+                                 f'{FORMAT_VERSION}')
         try:
             gain = (None if rules.get('corrugation_gain') is None
                     else CorrugationGain.from_dict(rules['corrugation_gain']))
@@ -207,9 +210,6 @@ class Stage1Models:
                                     expected_feature_names=n1)
         c2, m2 = load_sklearn_model(d / CLASSIFIER2_FILE, expected_kind=KIND_CLASSIFIER2,
                                     expected_feature_names=n2)
-        if rules.get('format') != FORMAT_MARKER or rules.get('format_version') != FORMAT_VERSION:
-            raise ModelFileError(f'{rp}: not a railmon model file of format version '
-                                 f'{FORMAT_VERSION}')
         mr = ModelMetadata.from_json(rules['metadata'])
         if mr.model_kind != KIND_RULES:
             raise ModelFileError(f'{rp}: model_kind is {mr.model_kind!r}, expected {KIND_RULES!r}')
@@ -327,8 +327,7 @@ def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibra
     from rail_detect.training_data import group_split
 
     models, split, search = {}, {}, {}
-    gain = corrugation_gain
-    for key, table in (('classifier1', with_depth_estimate(data.fea1, gain)),
+    for key, table in (('classifier1', with_depth_estimate(data.fea1, corrugation_gain)),
                        ('classifier2', data.fea2)):
         test = group_split(table.speed_kmh, test_speeds_kmh)
         train = table.trainable & ~test
@@ -353,7 +352,7 @@ def train_stage1(data: Any, test_speeds_kmh: Sequence[float], *, dip: DipCalibra
                                  'dataset': data.dataset,
                                  'noise_levels_percent': list(data.noise_levels),
                                  'search': search},
-                          corrugation_gain=gain)
+                          corrugation_gain=corrugation_gain)
     return bundle, split
 
 

@@ -56,7 +56,8 @@ import numpy as np
 from rail_detect.stage1 import SUPPORT_CLASSES, corrugation_level
 
 __all__ = [
-    'EXCLUDED', 'LABELLING_VERSION', 'rail_decay_length_m', 'influence_span_m', 'FEA1_MIN_COVERAGE', 'FEA2_MIN_COVERAGE', 'DEFAULT_NOISE_LEVELS',
+    'EXCLUDED', 'LABELLING_VERSION', 'rail_decay_length_m', 'influence_span_m',
+    'FEA1_MIN_COVERAGE', 'FEA2_MIN_COVERAGE', 'DEFAULT_NOISE_LEVELS',
     'WindowTable', 'HealthyStatistics', 'TrainingData', 'defect_span_m', 'window_coverage',
     'label_windows', 'run_block', 'twin_reference', 'run_features', 'build_training_data',
     'group_split', 'feature_config_dict', 'simulate_dip_calibration',
