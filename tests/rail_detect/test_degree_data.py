@@ -108,3 +108,54 @@ def test_input_recombination_is_invertible_and_the_reference_scale_is_removed_pe
     np.testing.assert_allclose(y[:, :, 3:5] * rms + x[:, :, 1:3], x[:, :, 3:5], rtol=1e-4, atol=1e-5)
     np.testing.assert_array_equal(y[:, :, 0], x[:, :, 0])  # wavelength channel untouched
     assert transform_input(x, DegreeSpanConfig()) is x
+
+
+def _linear_gain(vehicle: str = "CRH3"):
+    """A gain that cubic interpolation reproduces exactly: log G linear in V, 1 / lambda and w."""
+    from rail_detect.corrugation_gain import CorrugationGain
+
+    speeds = (60.0, 75.0, 90.0, 105.0)
+    lams = (0.20, 0.15, 0.12, 0.10)
+    w = np.arange(1, 5)[:, None, None]
+    v = np.asarray(speeds)[None, :, None]
+    k = 1.0 / np.asarray(lams)[None, None, :]
+    log_g = np.log(2e5) + 0.01 * (v - 60.0) + 0.02 * (k - 5.0) + 0.1 * (w - 1)
+    return CorrugationGain(vehicle, (1, 2, 3, 4), speeds, lams, log_g, 0.07)
+
+
+def test_gain_normalisation_reads_the_corrugation_response_in_tenths_of_a_millimetre():
+    from rail_detect.degree_data import GAIN_DEPTH_UNIT_M, gain_scale, transform_input
+
+    gain = _linear_gain()
+    speed, lam, depth_m = 80.0, np.array([0.13, 0.131, 0.129, 0.0]), 0.06e-3
+    g_w = gain.gain(speed, 0.13, np.arange(1, 5))  # median of the positive estimates: 0.13 m
+    expected_g = 2e5 * np.exp(0.01 * 20.0 + 0.02 * (1 / 0.13 - 5.0) + 0.1 * np.arange(4))
+    np.testing.assert_allclose(g_w, expected_g, rtol=1e-9)
+    s = np.linspace(0.0, 12.0, 512, endpoint=False)
+    rng = np.random.default_rng(3)
+    x = np.zeros((4, 5, 512), np.float32)
+    x[:, 0] = lam[:, None]
+    x[:, 1:3] = rng.normal(scale=5.0, size=(4, 2, 512))  # reference: the healthy track's response
+    x[:, 3] = x[:, 1] + (depth_m * g_w)[:, None] * np.sin(2 * np.pi * s / 0.13)
+    x[:, 4] = x[:, 2]
+    cfg = DegreeSpanConfig(measured_minus_reference=True, gain_normalise=True)
+    y = transform_input(x, cfg, gain=gain, speed_mps=speed, wavelength_m=lam)
+    # the corrugation response of every wheelset reads depth / 0.1 mm = 0.6
+    np.testing.assert_allclose(np.abs(y[:, 3]).max(axis=-1), depth_m / GAIN_DEPTH_UNIT_M, rtol=1e-3)
+    np.testing.assert_array_equal(y[:, 0], x[:, 0])
+    np.testing.assert_allclose(y[:, 1], x[:, 1] / (g_w * GAIN_DEPTH_UNIT_M)[:, None], rtol=1e-5)
+    # a stack of inputs with their own speeds is one call
+    stack = transform_input(np.stack([x, x]), cfg, gain=gain, speed_mps=np.array([speed, 90.0]),
+                            wavelength_m=np.stack([lam, lam]))
+    np.testing.assert_allclose(stack[0], y, rtol=1e-6)
+    np.testing.assert_allclose(gain_scale(gain, 90.0, lam)[:, None] * x[:, 1], stack[1, :, 1], rtol=1e-5)
+    with pytest.raises(ValueError, match="gain, speed_mps and wavelength_m"):
+        transform_input(x, cfg)
+    with pytest.raises(ValueError, match="positive wavelength"):
+        transform_input(x, cfg, gain=gain, speed_mps=speed, wavelength_m=np.zeros(4))
+
+
+def test_gain_normalisation_names_what_is_missing(tiny_dataset):
+    cfg = DegreeSpanConfig(**{**SPAN.to_dict(), "gain_normalise": True})
+    with pytest.raises(ValueError, match="corrugation model only"):
+        build_degree_data(tiny_dataset, "ca_void", cfg, progress=False, gains={"CRH3": _linear_gain()})

@@ -143,3 +143,51 @@ def test_a_track_reference_of_the_healthy_run_gives_the_same_estimate_as_referen
     b = est.estimate("ca_void", start, blocks, track_ref)
     # an untrained model: confidence ~0.1, so 1 % relative is a tight check of the input
     assert b.label == a.label and b.confidence == pytest.approx(a.confidence, rel=0.01)
+
+
+TINY_CORRUGATION = {
+    "name": "degree_tiny_corrugation", "seed": 11, "vehicles": ["CRH3"], "psds": ["chinese_hsr"],
+    "speeds_kmh": [300], "seeds_per_speed": 1, "sampling_hz": 5000,
+    "track": {"length_m": 32, "defect_start_m": 4}, "healthy_twins": True,
+    "defects": {"rail_corrugation": {"depth_mm": [0.08], "wavelength_m": [0.15], "length_m": 6, "rail": "both"}},
+}
+
+
+def test_a_gain_normalised_corrugation_model_carries_its_gain_and_streams_its_training_input(tmp_path):
+    from rail_detect.corrugation_gain import CorrugationGain
+    from rail_detect.model_store import ModelFileError, load_torch_model
+
+    generate(SweepConfig.from_mapping(TINY_CORRUGATION), tmp_path / "ds", workers=1, progress=False, shard_size=4)
+    speeds, lams = (60.0, 75.0, 90.0, 105.0), (0.20, 0.15, 0.12, 0.10)
+    log_g = (np.log(3e4) + 0.01 * np.asarray(speeds)[None, :, None] - 0.1 / np.asarray(lams)[None, None, :]
+             + np.zeros((4, 1, 1)))
+    gain = CorrugationGain("CRH3", (1, 2, 3, 4), speeds, lams, log_g)
+    span = DegreeSpanConfig(span_length_m=8.0, span_before_m=1.0, samples=512, noise_percent=0.0,
+                            wavelength_method="spectral_peak", measured_minus_reference=True, gain_normalise=True)
+    with pytest.raises(ValueError, match=r"no corrugation gain for vehicles \['CRH3'\]"):
+        build_degree_data(tmp_path / "ds", "corrugation", span, progress=False)
+    d = build_degree_data(tmp_path / "ds", "corrugation", span, progress=False, gains={"CRH3": gain})
+    assert d.wavelength_m == pytest.approx(0.15, rel=0.02)
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    torch.manual_seed(0)
+    m2 = build_model("proposed", "corrugation", 4, st).eval()
+    path = tmp_path / "stage2_corrugation_CRH3.pt"
+    save_torch_model(path, m2, stage2_metadata(m2, d, "CRH3", {}, st))
+    assert CorrugationGain.from_dict(read_metadata(path).extra["corrugation_gain"]) == gain
+    with Dataset(tmp_path / "ds") as ds:
+        i = next(k for k, s in enumerate(ds.specs) if s.label == "rail_corrugation")
+        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    start = spec.defect["start_m"]
+    e = DegreeEstimator([path]).estimate("rail_corrugation", start, _blocks(run, 500, "CRH3"),
+                                         _reference(twin, start - 1.0, 8.0), reference_speed_mps=twin.speed_mps)
+    with torch.no_grad():
+        p = torch.softmax(m2(torch.as_tensor(d.X[:1])), 1)[0].numpy()
+    assert e.label == int(p.argmax()) and e.confidence == pytest.approx(float(p.max()), rel=1e-3)
+    # a model file that lost its gain is refused with the reason
+    _, meta = load_torch_model(path)
+    meta.extra.pop("corrugation_gain")
+    save_torch_model(tmp_path / "stage2_corrugation_nogain.pt", m2, meta)
+    with pytest.raises(ModelFileError, match="without extra.corrugation_gain"):
+        DegreeEstimator([tmp_path / "stage2_corrugation_nogain.pt"]).estimate(
+            "rail_corrugation", start, _blocks(run, 500, "CRH3"), _reference(twin, start - 1.0, 8.0),
+            reference_speed_mps=twin.speed_mps)

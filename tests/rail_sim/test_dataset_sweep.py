@@ -86,3 +86,20 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                     defects={'ca_mortar_disengagement': {}, 'fastener_looseness': {}})
     assert a.config_hash() == b.config_hash()
     assert [r.run_id for r in expand(a)] == [r.run_id for r in expand(b)]
+
+
+@pytest.mark.parametrize('name, per_class, speeds', [('sweep_degree_medium.yaml', 27, 9),
+                                                     ('sweep_degree_large.yaml', 42, 21)])
+def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / 'src' / 'rail_bringup' / 'config' / name
+    runs = expand(SweepConfig.from_file(path))
+    counts = collections.Counter((r.vehicle, r.label, repr(sorted(r.defect.items())))
+                                 for r in runs if r.defect is not None)
+    assert set(counts.values()) == {per_class}  # every defect case: speeds x seeds runs per vehicle
+    assert {r.vehicle for r in runs} == {'CRH3', 'CRH2'}
+    assert len({r.speed_kmh for r in runs}) == speeds and {275.0, 325.0} <= {r.speed_kmh for r in runs}
+    assert all(r.twin is not None for r in runs if r.defect is not None)
+    if name == 'sweep_degree_large.yaml':
+        assert len(runs) == 3024

@@ -32,12 +32,14 @@ from __future__ import annotations
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 __all__ = ['DEPTH_ESTIMATE_NAME', 'CorrugationGain', 'wavelength_grid',
-           'measure_corrugation_gain', 'simulate_corrugation_gain', 'append_depth_estimate']
+           'measure_corrugation_gain', 'simulate_corrugation_gain', 'append_depth_estimate',
+           'cached_corrugation_gain', 'degree_gain_cache']
 
 #: Name of the feature :func:`append_depth_estimate` adds to FEA1.
 DEPTH_ESTIMATE_NAME = 'depth_estimate_mm'
@@ -294,3 +296,31 @@ def append_depth_estimate(X: Any, names: Sequence[str], wheelset: Any,
     w = np.broadcast_to(np.asarray(wheelset), (X.shape[0],))
     depth = gain.depth_mm_of(X[:, ia], X[:, iv], X[:, il], w)
     return np.column_stack([X, depth]), tuple(names) + (DEPTH_ESTIMATE_NAME,)
+
+
+def cached_corrugation_gain(path: str | Path, vehicle: str, workers: int = 1,
+                            progress: bool = True) -> CorrugationGain:
+    """The simulated gain of ``vehicle``, read from the JSON file ``path`` or simulated (default
+    grid, :func:`simulate_corrugation_gain`) and written there. A file of another vehicle or
+    an unreadable one is replaced."""
+    import json
+
+    path = Path(path)
+    if path.is_file():
+        try:
+            gain = CorrugationGain.from_dict(json.loads(path.read_text()))
+            if gain.vehicle == vehicle:
+                return gain
+        except (KeyError, TypeError, ValueError, json.JSONDecodeError):
+            pass
+    gain = simulate_corrugation_gain(vehicle, workers=workers, progress=progress)
+    try:
+        path.write_text(json.dumps(gain.to_dict()))
+    except OSError:
+        pass
+    return gain
+
+
+def degree_gain_cache(dataset_dir: str | Path, vehicle: str) -> Path:
+    """Where the degree tools cache a vehicle's gain: ``DATASET/corrugation_gain_<vehicle>.json``."""
+    return Path(dataset_dir) / f'corrugation_gain_{vehicle}.json'

@@ -62,6 +62,8 @@ __all__ = [
     "decimate_record",
     "estimate_wavelength_m",
     "transform_input",
+    "gain_scale",
+    "GAIN_DEPTH_UNIT_M",
     "run_degree_input",
     "build_degree_data",
     "held_out_split",
@@ -109,6 +111,14 @@ class DegreeSpanConfig:
     log_amplitude_mps2 : float or None
         If set, acceleration channels become ``sign(x) log(1 + |x| / a0)`` with this ``a0``
         (m/s^2): the defect responses span three decades, which a linear input squashes.
+    gain_normalise : bool
+        Divide the four acceleration channels of wheelset ``w`` by ``G_w(V, lambda) x 0.1 mm``,
+        the simulated axle-box acceleration amplitude per 0.1 mm of corrugation depth at the
+        run's speed and the estimated wavelength (:mod:`rail_detect.corrugation_gain`, the
+        median of the wheelsets' wavelength estimates). The corrugation response then reads
+        directly in units of 0.1 mm of depth at every speed and wavelength; the speed- and
+        wavelength-dependent vehicle-track transfer (including the bogie phase) is taken out by
+        physics, not learned. Corrugation models only; needs a gain of the run's vehicle.
     """
 
     span_length_m: float = 12.0
@@ -122,6 +132,7 @@ class DegreeSpanConfig:
     log_amplitude_mps2: float | None = None
     wavelength_method: str = "eemd"
     reference_rms_normalise: bool = False
+    gain_normalise: bool = False
 
     def __post_init__(self) -> None:
         if not self.span_length_m > 0 or self.span_before_m < 0:
@@ -165,6 +176,8 @@ class DegreeData:
     config : DegreeSpanConfig
     dataset : str
         Dataset directory it came from.
+    gains : dict of str to CorrugationGain
+        The corrugation gains the inputs were normalised with (``config.gain_normalise``).
     """
 
     defect: str
@@ -179,6 +192,7 @@ class DegreeData:
     fs_hz: float
     config: DegreeSpanConfig = field(default_factory=DegreeSpanConfig)
     dataset: str = ""
+    gains: dict[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.y.shape[0])
@@ -213,14 +227,63 @@ class DegreeData:
                 "config": self.config.to_dict(), "run_ids": [str(r) for r in self.run_id]}
 
 
-def transform_input(x: np.ndarray, config: DegreeSpanConfig) -> np.ndarray:
-    """Apply the optional input recombination / compression of ``config`` to ``(..., 5, L)`` inputs."""
+#: Depth unit of gain-normalised channels, m (0.1 mm: the deepest corrugation class reads ~1).
+GAIN_DEPTH_UNIT_M = 1e-4
+
+
+def gain_scale(gain: Any, speed_mps: Any, wavelength_m: Any) -> np.ndarray:
+    """Per-wheelset factors ``1 / (G_w(V, lambda) x 0.1 mm)`` of :attr:`DegreeSpanConfig.gain_normalise`.
+
+    Parameters
+    ----------
+    gain : rail_detect.corrugation_gain.CorrugationGain
+    speed_mps : float or array, shape (N,)
+    wavelength_m : array, shape (n_wheelsets,) or (N, n_wheelsets)
+        Wavelength estimates per wheelset (m); the median of the positive ones is used.
+
+    Returns
+    -------
+    ndarray, shape (n_wheelsets,) or (N, n_wheelsets), in (m/s^2)^-1
+
+    Raises
+    ------
+    ValueError
+        No positive wavelength estimate, or a wheelset without a gain.
+    """
+    lam = np.asarray(wavelength_m, dtype=float)
+    lam2 = np.atleast_2d(lam)
+    v = np.broadcast_to(np.asarray(speed_mps, dtype=float).reshape(-1), (lam2.shape[0],))
+    pos = np.where(lam2 > 0, lam2, np.nan)
+    if np.any(np.all(np.isnan(pos), axis=1)):
+        raise ValueError("wavelength_m: gain normalisation needs a positive wavelength estimate (m)")
+    lam_mid = np.nanmedian(pos, axis=1)
+    nw = lam2.shape[1]
+    w = np.arange(1, nw + 1)
+    g = gain.gain(v[:, None], lam_mid[:, None], w[None, :])
+    out = 1.0 / (g * GAIN_DEPTH_UNIT_M)
+    return out.reshape(lam.shape)
+
+
+def transform_input(x: np.ndarray, config: DegreeSpanConfig, *, gain: Any = None, speed_mps: Any = None,
+                    wavelength_m: Any = None) -> np.ndarray:
+    """Apply the optional input recombination / compression of ``config`` to ``(..., 5, L)`` inputs.
+
+    ``gain`` (a CorrugationGain of the vehicle), ``speed_mps`` (m/s; shape (N,) for a stack) and
+    ``wavelength_m`` (per wheelset, m) are needed when ``config.gain_normalise`` is set.
+    """
     if (not config.measured_minus_reference and config.log_amplitude_mps2 is None
-            and not config.reference_rms_normalise):
+            and not config.reference_rms_normalise and not config.gain_normalise):
         return x
     y = np.array(x, dtype=np.float32, copy=True)
     if config.measured_minus_reference:
         y[..., 3:5, :] -= y[..., 1:3, :]
+    if config.gain_normalise:
+        if gain is None or speed_mps is None or wavelength_m is None:
+            raise ValueError("gain_normalise: gain, speed_mps and wavelength_m are required")
+        scale = gain_scale(gain, speed_mps, wavelength_m)
+        if scale.shape != y.shape[:-2]:
+            raise ValueError(f"wavelength_m: shape {np.shape(wavelength_m)} does not match inputs {y.shape}")
+        y[..., 1:5, :] *= scale[..., None, None].astype(np.float32)
     if config.reference_rms_normalise:
         # x is one input (nw, 5, L) or a stack (N, nw, 5, L): RMS over wheelsets, channels, samples
         ref = y[..., 1:3, :].astype(np.float64)
@@ -313,8 +376,9 @@ def _noisy(x: np.ndarray, percent: float, seed: int) -> np.ndarray:
 
 
 def run_degree_input(spec: Any, run: Any, twin_run: Any, twin_spec: Any,
-                     config: DegreeSpanConfig) -> tuple[np.ndarray, np.ndarray, float]:
-    """Stage-2 input of one defective run and its healthy twin.
+                     config: DegreeSpanConfig, gain: Any = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """Stage-2 input of one defective run and its healthy twin (``gain``: the vehicle's
+    CorrugationGain, needed with ``config.gain_normalise``).
 
     Returns
     -------
@@ -351,23 +415,24 @@ def run_degree_input(spec: Any, run: Any, twin_run: Any, twin_spec: Any,
                                            seed=int(spec.noise_seed) % (2 ** 32), method=config.wavelength_method)
     x = build_degree_input(m_rec, r_rec, fs, run.speed_mps, lam, config.span_length_m, config.samples,
                            config.alignment, reference_speed_mps=twin_run.speed_mps)
-    return transform_input(x, config), lam, fs
+    return transform_input(x, config, gain=gain, speed_mps=run.speed_mps, wavelength_m=lam), lam, fs
 
 
 def _job(args: tuple) -> tuple:
-    root, i, config = args
+    root, i, config, gains = args
     from rail_sim.dataset.store import Dataset
 
     with Dataset(root) as ds:
         spec = ds.specs[i]
         t = ds.twin_of(i)
-        x, lam, fs = run_degree_input(spec, ds[i], ds[t], ds.specs[t], config)
+        x, lam, fs = run_degree_input(spec, ds[i], ds[t], ds.specs[t], config, gains.get(spec.vehicle))
     return i, x, lam, fs
 
 
 def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanConfig | None = None,
                       vehicles: Iterable[str] | None = None, speeds_kmh: Iterable[float] | None = None,
-                      workers: int = 1, progress: bool = True) -> DegreeData:
+                      workers: int = 1, progress: bool = True,
+                      gains: dict[str, Any] | None = None) -> DegreeData:
     """Stage-2 inputs of every generated defective run of one defect type.
 
     Parameters
@@ -381,11 +446,15 @@ def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanCo
         Processes (the wavelength estimate of corrugation runs is the slow part).
     progress : bool
         tqdm bar.
+    gains : dict of str to CorrugationGain, optional
+        Corrugation gain per vehicle type; required for every vehicle with
+        ``config.gain_normalise``.
 
     Raises
     ------
     ValueError
-        Unknown defect type, no matching runs, or runs without a generated healthy twin.
+        Unknown defect type, no matching runs, runs without a generated healthy twin, or gain
+        normalisation without a gain of a vehicle.
     """
     from rail_sim.dataset.store import Dataset
 
@@ -412,7 +481,18 @@ def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanCo
     if not idx:
         raise ValueError(f"dataset {root} has no generated {label} runs with healthy twins"
                          + (f" for vehicles {sorted(veh)}" if veh else ""))
-    jobs = [(root, i, cfg) for i in idx]
+    gains = dict(gains or {})
+    if cfg.gain_normalise and defect != "corrugation":
+        raise ValueError(f"gain_normalise applies to the corrugation model only; got defect {defect!r}")
+    if cfg.gain_normalise:
+        missing = sorted({s.vehicle for s in specs} - set(gains))
+        if missing:
+            raise ValueError(f"gain_normalise: no corrugation gain for vehicles {missing}; "
+                             f"gains given for {sorted(gains)}")
+        gains = {v: g for v, g in gains.items() if v in {s.vehicle for s in specs}}
+    else:
+        gains = {}
+    jobs = [(root, i, cfg, gains) for i in idx]
     results: dict[int, tuple] = {}
     bar = tqdm(total=len(jobs), desc=f"stage-2 inputs {defect}", disable=not progress) if tqdm else None
     if workers > 1:
@@ -448,6 +528,7 @@ def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanCo
         fs_hz=float(fs_set.pop()),
         config=cfg,
         dataset=root,
+        gains=gains,
     )
 
 

@@ -269,7 +269,15 @@ class DegreeEstimator:
                                                       method=span_cfg.wavelength_method) for w in range(nw_model)])
         x = build_degree_input(rec, ref, fs_used, speed, lam, span_len, int(meta.input_shape[2]),
                                span_cfg.alignment, reference_speed_mps=v_ref)
-        x = transform_input(x, span_cfg)
+        gain = None
+        if span_cfg.gain_normalise:
+            from .corrugation_gain import CorrugationGain
+
+            if "corrugation_gain" not in meta.extra:
+                raise ModelFileError(f"{chosen.path.name}: gain-normalised model without extra.corrugation_gain")
+            gain = CorrugationGain.from_dict(meta.extra["corrugation_gain"])
+        x = transform_input(x, span_cfg, gain=gain, speed_mps=speed,
+                            wavelength_m=None if lam is None else np.broadcast_to(np.asarray(lam, float), (nw_model,)))
         with torch.no_grad():
             prob = torch.softmax(chosen.model(torch.as_tensor(x[None])), dim=1)[0].numpy()
         label = int(prob.argmax())

@@ -226,12 +226,22 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
     return model, hist
 
 
+def _gain_extra(data: DegreeData, vehicle: str) -> dict[str, Any]:
+    """``{"corrugation_gain": ...}`` of a gain-normalised model (the gain its inputs need)."""
+    if not data.config.gain_normalise:
+        return {}
+    if vehicle not in data.gains:
+        raise ValueError(f"gain_normalise: the data carry no corrugation gain of {vehicle!r}")
+    return {"corrugation_gain": data.gains[vehicle].to_dict()}
+
+
 def stage2_metadata(model: nn.Module, train: DegreeData, vehicle: str, metrics: dict[str, Any],
                     settings: DegreeTrainSettings, extra: dict[str, Any] | None = None) -> ModelMetadata:
     """Metadata of a stage-2 model file (model_kind ``stage2_degree/<defect>``)."""
     nw = getattr(model, "n_wheelsets", train.X.shape[1])
     ex = {"span": train.config.to_dict(), "settings": settings.to_dict(), "dataset": train.dataset,
-          "train_speeds_kmh": sorted(set(train.speed_kmh.tolist())), **(extra or {})}
+          "train_speeds_kmh": sorted(set(train.speed_kmh.tolist())), **_gain_extra(train, vehicle),
+          **(extra or {})}
     return degree_model_metadata(train.defect, stage=2, input_shape=(nw,) + train.input_shape[1:],
                                  sampling_rate_hz=train.fs_hz, span_length_m=train.config.span_length_m,
                                  vehicle_type=vehicle, manifest=train.manifest(), metrics=metrics, extra=ex)
@@ -245,7 +255,8 @@ def stage3_metadata(model: nn.Module, source_meta: ModelMetadata, target: Degree
     ex = {**source_meta.extra, "source_vehicle_type": source_meta.vehicle_type,
           "source_training_manifest_sha256": source_meta.training_manifest_sha256,
           "method": method, "k": [a * b for a, b in zip(k, settings.k_scale)],
-          "target_batchnorm": settings.target_batchnorm, "settings": settings.to_dict(), **(extra or {})}
+          "target_batchnorm": settings.target_batchnorm, "settings": settings.to_dict(),
+          **_gain_extra(target, target_vehicle), **(extra or {})}
     defect = source_meta.model_kind.split("/", 1)[1]
     return degree_model_metadata(defect, stage=3, input_shape=source_meta.input_shape,
                                  sampling_rate_hz=float(source_meta.sampling_rate_hz or target.fs_hz),
@@ -357,6 +368,7 @@ def run_degree_experiments(
     progress: bool = True,
     models_out: str | Path | None = None,
     results_path: str | Path | None = None,
+    gains: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train and evaluate everything Tables 11-14 and Fig. 14 report; JSON-serialisable results.
 
@@ -375,6 +387,10 @@ def run_degree_experiments(
     every step, so an interrupted run leaves what it finished. ``models_out`` (a directory) keeps
     the 4-wheelset stage-2 and MFMM stage-3 models (``stage2_<defect>_<vehicle>.pt``,
     ``stage3_<defect>_<src>_to_<tgt>.pt``).
+
+    With ``span.gain_normalise`` the corrugation inputs are normalised by the corrugation gain
+    of their vehicle: ``gains`` (vehicle -> CorrugationGain), else each vehicle's gain cached
+    in the dataset directory (``corrugation_gain.degree_gain_cache``, simulated when absent).
     """
     import json
 
@@ -400,9 +416,17 @@ def run_degree_experiments(
 
     splits: dict[str, tuple[dict[str, DegreeData], dict[str, DegreeData]]] = {}
     models4: dict[tuple[str, str], nn.Module] = {}
+    gains = dict(gains or {})
+    if base_span.gain_normalise:
+        from .corrugation_gain import cached_corrugation_gain, degree_gain_cache
+
+        for v in vehicles:
+            if v not in gains:
+                gains[v] = cached_corrugation_gain(degree_gain_cache(dataset_dir, v), v, workers=max(1, workers),
+                                                   progress=progress)
     for defect in defects:  # phase 1: data, 4-wheelset models, confusion matrices
         data = build_degree_data(dataset_dir, defect, base_span, vehicles=vehicles, workers=workers,
-                                 progress=progress)
+                                 progress=progress, gains=gains)
         tr_mask, te_mask = held_out_split(data, test_speeds_kmh)
         train_of = {v: data.subset(tr_mask & (data.vehicle == v)) for v in vehicles}
         test_of = {v: data.subset(te_mask & (data.vehicle == v)) for v in vehicles}
@@ -476,7 +500,7 @@ def run_degree_experiments(
                 if math.isclose(fs, base_span.sampling_hz or splits[defect][0][vehicles[0]].fs_hz):
                     continue
                 d_fs = build_degree_data(dataset_dir, defect, replace(base_span, sampling_hz=fs), vehicles=vehicles,
-                                         workers=workers, progress=progress)
+                                         workers=workers, progress=progress, gains=gains)
                 a, b = held_out_split(d_fs, test_speeds_kmh)
                 for v in vehicles:
                     _log(f"{defect} {v}: Table 12 at {fs:g} Hz", progress)

@@ -43,6 +43,10 @@ def _span_args(p: argparse.ArgumentParser) -> None:
                    help="channels 3-4 carry measured minus reference (same information, recombined)")
     p.add_argument("--reference-rms-normalise", action="store_true",
                    help="divide each input's accelerations by the RMS of its reference channels")
+    p.add_argument("--gain-normalise", action="store_true",
+                   help="corrugation: divide each wheelset's channels by the simulated corrugation gain at the "
+                        "run's speed and wavelength (inputs in 0.1 mm of depth; the gain is cached as "
+                        "DATA/corrugation_gain_<vehicle>.json, simulated in ~7 min when absent)")
     p.add_argument("--log-amplitude", type=float, default=None, metavar="A0",
                    help="compress accelerations as sign(x) log(1 + |x| / A0), A0 in m/s^2")
 
@@ -118,6 +122,16 @@ def _vehicles_of(path: str) -> list[str]:
     return seen
 
 
+def _gains(span: Any, data_dir: str, vehicles: list[str], workers: int, progress: bool) -> dict[str, Any]:
+    """Corrugation gains of ``vehicles`` when ``span`` is gain-normalised (cached in ``data_dir``)."""
+    if not span.gain_normalise:
+        return {}
+    from rail_detect.corrugation_gain import cached_corrugation_gain, degree_gain_cache
+
+    return {v: cached_corrugation_gain(degree_gain_cache(data_dir, v), v, workers=max(1, workers),
+                                       progress=progress) for v in vehicles}
+
+
 def cmd_stage2(args: argparse.Namespace) -> int | str:
     """Train, evaluate on the held-out speeds, save model + metadata + curve."""
     from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split
@@ -130,10 +144,12 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
                                 noise_percent=args.noise_percent,
                                 measured_minus_reference=args.measured_minus_reference,
                                 log_amplitude_mps2=args.log_amplitude,
-                                reference_rms_normalise=args.reference_rms_normalise)
+                                reference_rms_normalise=args.reference_rms_normalise,
+                                gain_normalise=args.gain_normalise)
         vehicle = args.vehicle or _vehicles_of(args.data)[0]
         data = build_degree_data(args.data, args.defect, span, vehicles=[vehicle], workers=args.workers,
-                                 progress=not args.no_progress)
+                                 progress=not args.no_progress,
+                                 gains=_gains(span, args.data, [vehicle], args.workers, not args.no_progress))
         tr, te = held_out_split(data, args.test_speeds)
     except (ValueError, FileNotFoundError) as exc:
         return f"railmon train stage2: {exc}"
@@ -179,9 +195,11 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
             return f"railmon train stage3: the target data has no vehicle type other than {src_vehicle!r}"
         progress = not args.no_progress
         src = build_degree_data(source_data, defect, span, vehicles=[src_vehicle], workers=args.workers,
-                                progress=progress)
+                                progress=progress, gains=_gains(span, source_data, [src_vehicle], args.workers,
+                                                                progress))
         tgt = build_degree_data(args.target_data, defect, span, vehicles=[tgt_vehicle], workers=args.workers,
-                                progress=progress)
+                                progress=progress, gains=_gains(span, args.target_data, [tgt_vehicle], args.workers,
+                                                                progress))
         s_tr, _ = held_out_split(src, args.test_speeds)
         t_tr, t_te = held_out_split(tgt, args.test_speeds)
     except (ValueError, FileNotFoundError, ModelFileError, KeyError) as exc:
