@@ -88,6 +88,34 @@ def test_report_puts_our_tables_beside_the_papers_and_draws_confusion_matrices(t
     assert json.loads((tmp_path / "degree_results.json").read_text())["table13"]["ca_void"]["cnn"] == 0.3
 
 
+
+def test_results_run_apart_merge_cell_by_cell_and_the_report_names_each_defects_setup(tmp_path):
+    from rail_detect.degree_pipeline import merge_results
+
+    span_a, span_b = {"samples": 512, "span_length_m": 12.0, "gain_normalise": True}, {"samples": 512,
+                                                                                     "span_length_m": 12.0}
+    corr_11 = {"setup": {"dataset": "data/medium", "counts": {"corrugation": {}}, "span": span_a,
+                         "settings": {"epochs": 150}, "vehicles": ["CRH3", "CRH2"]},
+               "table11": {"corrugation": {"CRH3": {"svm": 0.89, "4 wheelsets": 0.99}}},
+               "table12": {"corrugation": {"CRH3": {"10000": 0.99}}}}
+    corr_12 = {"setup": {"dataset": "data/medium", "counts": {"corrugation": {}}, "span": span_a,
+                         "settings": {"epochs": 150}},
+               "table11": {"corrugation": {"CRH3": {"4 wheelsets": 0.99}}},
+               "table12": {"corrugation": {"CRH3": {"10000": 0.99, "5000": 0.97}}}}
+    ca = {"setup": {"dataset": "data/large", "per_defect": {"ca_void": {"dataset": "data/large", "span": span_b,
+                                                                      "settings": {"epochs": 300}}}},
+          "table11": {"ca_void": {"CRH3": {"4 wheelsets": 0.8}}}}
+    res = merge_results(corr_11, corr_12, ca)
+    assert res["table11"]["corrugation"]["CRH3"] == {"svm": 0.89, "4 wheelsets": 0.99}  # no row lost
+    assert res["table12"]["corrugation"]["CRH3"] == {"10000": 0.99, "5000": 0.97}
+    assert res["setup"]["per_defect"]["corrugation"]["dataset"] == "data/medium"
+    assert res["setup"]["per_defect"]["ca_void"]["settings"]["epochs"] == 300
+    text = write_degree_report(res, tmp_path).read_text()
+    assert "Datasets `data/large`, `data/medium`" in text
+    assert "| Rail corrugation (depth) | `data/medium` | 512 samples over 12.0 m; gain_normalise |" in text
+    assert "| CA mortar disengagement (length) | `data/large` | 512 samples over 12.0 m; raw |" in text
+
+
 PAIR = {
     "seed": 11, "psds": ["chinese_hsr"], "speeds_kmh": [250, 300, 350], "seeds_per_speed": 2,
     "sampling_hz": 2500, "track": {"length_m": 32, "defect_start_m": 4}, "healthy_twins": True,

@@ -337,18 +337,35 @@ def _log(msg: str, progress: bool) -> None:
         print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
 
+def _per_defect_setup(r: dict[str, Any]) -> dict[str, Any]:
+    setup = r.get("setup", {})
+    if "per_defect" in setup:
+        return dict(setup["per_defect"])
+    # results written before per-defect setups were recorded: one setup for all their defects
+    return {d: {k: setup.get(k) for k in ("dataset", "span", "settings")} for d in setup.get("counts", {})}
+
+
 def merge_results(*results: dict[str, Any]) -> dict[str, Any]:
-    """Merge the results of several :func:`run_degree_experiments` calls (e.g. one per defect)."""
+    """Merge the results of several :func:`run_degree_experiments` calls (e.g. one per defect, or
+    Tables 12-13 run apart from 11 and 14). Rows of a table merge cell by cell, later results
+    winning; ``setup.per_defect`` keeps each defect's dataset, input and training settings."""
     out: dict[str, Any] = {"table11": {}, "table12": {}, "table13": {}, "table14": {}, "confusion": {}, "setup": {}}
+    per_defect: dict[str, Any] = {}
     for r in results:
         for key in ("table11", "table12", "table13", "table14", "confusion"):
             for d, v in r.get(key, {}).items():
-                out[key].setdefault(d, {}).update(v)
+                row = out[key].setdefault(d, {})
+                for k2, v2 in v.items():
+                    if isinstance(v2, dict) and key != "confusion":
+                        row.setdefault(k2, {}).update(v2)
+                    else:
+                        row[k2] = v2
         setup = r.get("setup", {})
         counts = {**out["setup"].get("counts", {}), **setup.get("counts", {})}
         wall = out["setup"].get("wall_s", 0.0) + setup.get("wall_s", 0.0)
+        per_defect.update(_per_defect_setup(r))
         out["setup"].update(setup)
-        out["setup"].update(counts=counts, wall_s=wall)
+        out["setup"].update(counts=counts, wall_s=wall, per_defect=per_defect)
     return out
 
 
@@ -402,6 +419,8 @@ def run_degree_experiments(
     t13_vehicle = table13_vehicle or vehicles[0]
     res: dict[str, Any] = {"table11": {}, "table12": {}, "table13": {}, "table14": {}, "confusion": {},
                            "setup": {"dataset": str(dataset_dir), "vehicles": list(vehicles),
+                                     "per_defect": {d: {"dataset": str(dataset_dir), "span": base_span.to_dict(),
+                                                        "settings": st.to_dict()} for d in defects},
                                      "test_speeds_kmh": [float(s) for s in test_speeds_kmh],
                                      "table13_vehicle": t13_vehicle, "span": base_span.to_dict(),
                                      "settings": st.to_dict(), "counts": {}}}

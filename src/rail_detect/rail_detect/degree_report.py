@@ -136,7 +136,10 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
     setup = results.get("setup", {})
     vehicles = setup.get("vehicles", ["CRH3", "CRH2"])
     lines = ["# Defect degree recognition (seed 000 §5.2-5.3): ours vs the paper", ""]
-    lines += [f"Dataset `{setup.get('dataset', '?')}`; held-out test speeds {setup.get('test_speeds_kmh', '?')} km/h "
+    datasets = sorted({str(v.get("dataset")) for v in (setup.get("per_defect") or {}).values()}) \
+        or [str(setup.get("dataset", "?"))]
+    lines += [f"Dataset{'s' if len(datasets) > 1 else ''} " + ", ".join(f"`{d}`" for d in datasets)
+              + f"; held-out test speeds {setup.get('test_speeds_kmh', '?')} km/h "
               "(their irregularity seeds are never used in training). Accuracy on the held-out runs; "
               "paper's figures in brackets.", ""]
     if setup.get("counts"):
@@ -144,13 +147,27 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
             f"{d}: " + ", ".join(f"{v} {c['train']}/{c['test']}" for v, c in cv.items())
             for d, cv in setup["counts"].items()))
         lines.append("")
-    if setup.get("settings"):
-        s = setup["settings"]
-        lines += [f"Network: width {s.get('width')}, layers {s.get('layers')}, FC {s.get('fc_dims')}; "
-                  f"up to {s.get('epochs')} epochs, early stopping (patience {s.get('patience')}) on a "
-                  f"{s.get('val_fraction')} validation split of the training runs; transfer "
-                  f"{s.get('transfer_epochs')} epochs, k = {s.get('k_scale')}, target BatchNorm "
-                  f"{s.get('target_batchnorm')}; seed {s.get('seed')}.", ""]
+    def network(s: dict[str, Any]) -> str:
+        return (f"width {s.get('width')}, layers {s.get('layers')}, FC {s.get('fc_dims')}; "
+                f"up to {s.get('epochs')} epochs, early stopping (patience {s.get('patience')}) on a "
+                f"{s.get('val_fraction')} validation split of the training runs; transfer "
+                f"{s.get('transfer_epochs')} epochs, k = {s.get('k_scale')}, target BatchNorm "
+                f"{s.get('target_batchnorm')}; seed {s.get('seed')}")
+
+    per_defect = setup.get("per_defect") or {}
+    distinct = {json.dumps(v, sort_keys=True) for v in per_defect.values()}
+    if len(distinct) > 1:
+        lines += ["Per defect (they were run apart):", "", "| Defect | Dataset | Input | Network |", "|---|---|---|---|"]
+        for d, v in per_defect.items():
+            sp = v.get("span") or {}
+            opts = [k for k in ("measured_minus_reference", "reference_rms_normalise", "gain_normalise") if sp.get(k)]
+            if sp.get("log_amplitude_mps2"):
+                opts.append(f"log_amplitude_mps2={sp['log_amplitude_mps2']}")
+            inp = f"{sp.get('samples')} samples over {sp.get('span_length_m')} m; " + (", ".join(opts) or "raw")
+            lines.append(f"| {DEFECT_TITLES.get(d, d)} | `{v.get('dataset')}` | {inp} | {network(v.get('settings') or {})} |")
+        lines.append("")
+    elif setup.get("settings"):
+        lines += [f"Network: {network(setup['settings'])}.", ""]
     defects = [d for d in ("corrugation", "fastener_looseness", "ca_void")
                if any(d in results.get(t, {}) for t in ("table11", "table12", "table13", "table14", "confusion"))]
 
