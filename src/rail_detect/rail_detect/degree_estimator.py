@@ -269,13 +269,7 @@ class DegreeEstimator:
                                                       method=span_cfg.wavelength_method) for w in range(nw_model)])
         x = build_degree_input(rec, ref, fs_used, speed, lam, span_len, int(meta.input_shape[2]),
                                span_cfg.alignment, reference_speed_mps=v_ref)
-        gain = None
-        if span_cfg.gain_normalise:
-            from .corrugation_gain import CorrugationGain
-
-            if "corrugation_gain" not in meta.extra:
-                raise ModelFileError(f"{chosen.path.name}: gain-normalised model without extra.corrugation_gain")
-            gain = CorrugationGain.from_dict(meta.extra["corrugation_gain"])
+        gain = self._gain_of(chosen) if span_cfg.gain_normalise else None
         x = transform_input(x, span_cfg, gain=gain, speed_mps=speed,
                             wavelength_m=None if lam is None else np.broadcast_to(np.asarray(lam, float), (nw_model,)))
         with torch.no_grad():
@@ -286,6 +280,17 @@ class DegreeEstimator:
                               quantity=classes.quantity, label=label, confidence=float(prob[label]),
                               stage=stage, model_version=chosen.version, model_vehicle_type=meta.vehicle_type,
                               vehicle_mismatch=mismatch, span_start_m=start, span_length_m=span_len)
+
+    def _gain_of(self, m: DegreeModel) -> Any:
+        """The corrugation gain a gain-normalised model's inputs need (parsed once per model)."""
+        cache = self.__dict__.setdefault("_gains", {})
+        if m.path not in cache:
+            from .corrugation_gain import CorrugationGain
+
+            if "corrugation_gain" not in m.metadata.extra:
+                raise ModelFileError(f"{m.path.name}: gain-normalised model without extra.corrugation_gain")
+            cache[m.path] = CorrugationGain.from_dict(m.metadata.extra["corrugation_gain"])
+        return cache[m.path]
 
     @staticmethod
     def _blocks_for(blocks: Sequence[Any], start: float, span_len: float, nw: int,
