@@ -12,6 +12,10 @@ and batch size 1 (one span at a time, as in the detector node):
 Prints the median and 90th percentile in ms, the ratio to the proposed network and to the goal
 (<= 20 ms per span for stage 2).
 
+``--shipped`` also times ``DegreeEstimator.estimate`` end to end with the shipped models (cutting
+the span from 0.1 s AccelerationBlocks of a simulated 10 kHz CRH3 run, wavelength estimate and
+gain normalisation of the corrugation model included), one defect type per row.
+
 Run: ``.venv/bin/python benchmarks/detect_stage2_latency.py [--length 2048] [--repeats 50]``
 """
 
@@ -47,6 +51,7 @@ def main() -> None:
     ap.add_argument("--length", type=int, default=2048, help="samples per span (L)")
     ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--classes", type=int, default=20, help="output classes (20 = CA void length)")
+    ap.add_argument("--shipped", action="store_true", help="also time the shipped models end to end")
     args = ap.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -85,6 +90,49 @@ def main() -> None:
     total = rows[0][1] + med_in
     print(f"stage 2 per span (input + proposed forward): {total:.2f} ms; goal <= {GOAL_MS:.0f} ms: "
           f"{'met' if total <= GOAL_MS else 'NOT met'}")
+    if args.shipped:
+        _shipped(args.repeats)
+
+
+def _shipped(repeats: int) -> None:
+    import tempfile
+
+    from rail_detect.degree_data import wheelset_span_records
+    from rail_detect.degree_estimator import DegreeEstimator
+    from rail_msgs_py.codecs import AccelerationBlock
+    from rail_sim.dataset.factory import generate
+    from rail_sim.dataset.store import Dataset
+    from rail_sim.dataset.sweep import SweepConfig
+
+    sweep = {"name": "latency", "seed": 1, "vehicles": ["CRH3"], "psds": ["chinese_hsr"], "speeds_kmh": [300],
+             "seeds_per_speed": 1, "sampling_hz": 10000, "track": {"length_m": 40, "defect_start_m": 6},
+             "healthy_twins": True,
+             "defects": {"rail_corrugation": {"depth_mm": [0.08], "wavelength_m": [0.13], "length_m": 6}}}
+    est = DegreeEstimator.from_directory()
+    with tempfile.TemporaryDirectory() as tmp:
+        generate(SweepConfig.from_mapping(sweep), tmp, workers=1, progress=False, shard_size=4)
+        with Dataset(tmp) as ds:
+            i = next(k for k, sp in enumerate(ds.specs) if sp.label == "rail_corrugation")
+            run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    chunk = int(run.sample_rate_hz / 10)
+    blocks = [AccelerationBlock(data=run.accel[:, j:j + chunk], channels=run.channels,
+                                sample_rate_hz=run.sample_rate_hz,
+                                mileage_m=run.start_mileage_m + run.speed_mps * j / run.sample_rate_hz,
+                                speed_mps=run.speed_mps, wheelset_offsets_m=run.wheelset_offsets_m, sequence=k,
+                                vehicle_type="CRH3")
+              for k, j in enumerate(range(0, run.accel.shape[1], chunk))]
+    start = float(spec.defect["start_m"])
+    print(f"shipped models, DegreeEstimator.estimate on {len(blocks)} blocks of 0.1 s (CRH3, 300 km/h):")
+    for defect in ("corrugation", "fastener_looseness", "ca_void"):
+        m, _, _ = est.select(defect, "CRH3")
+        span = float(m.metadata.span_length_m)
+        before = float(m.metadata.extra.get("span", {}).get("span_before_m", 1.0))
+        ref = wheelset_span_records(twin.accel, twin.sample_rate_hz, twin.speed_mps, twin.start_mileage_m,
+                                    twin.wheelset_offsets_m, start - before, span)
+        med, p90 = _time(lambda: est.estimate(defect, start, blocks, ref, reference_speed_mps=twin.speed_mps),
+                         max(5, repeats // 5))
+        print(f"  {defect:20s} {m.path.name:32s} median {med:7.2f} ms, p90 {p90:7.2f} ms, "
+              f"/goal {med / GOAL_MS:5.2f}")
 
 
 if __name__ == "__main__":
