@@ -39,7 +39,7 @@ import numpy as np
 
 __all__ = ['DEPTH_ESTIMATE_NAME', 'CorrugationGain', 'wavelength_grid',
            'measure_corrugation_gain', 'simulate_corrugation_gain', 'append_depth_estimate',
-           'cached_corrugation_gain', 'degree_gain_cache']
+           'cached_corrugation_gain', 'degree_gain_cache', 'vehicle_gains']
 
 #: Name of the feature :func:`append_depth_estimate` adds to FEA1.
 DEPTH_ESTIMATE_NAME = 'depth_estimate_mm'
@@ -310,6 +310,8 @@ def cached_corrugation_gain(path: str | Path, vehicle: str, workers: int = 1,
         try:
             gain = CorrugationGain.from_dict(json.loads(path.read_text()))
             if gain.vehicle == vehicle:
+                if progress:
+                    print(f'corrugation gain: reusing {path}')
                 return gain
         except (KeyError, TypeError, ValueError, json.JSONDecodeError):
             pass
@@ -324,3 +326,10 @@ def cached_corrugation_gain(path: str | Path, vehicle: str, workers: int = 1,
 def degree_gain_cache(dataset_dir: str | Path, vehicle: str) -> Path:
     """Where the degree tools cache a vehicle's gain: ``DATASET/corrugation_gain_<vehicle>.json``."""
     return Path(dataset_dir) / f'corrugation_gain_{vehicle}.json'
+
+
+def vehicle_gains(dataset_dir: str | Path, vehicles: Sequence[str], workers: int = 1,
+                  progress: bool = True) -> dict[str, CorrugationGain]:
+    """``{vehicle: gain}`` for the degree tools, each cached at :func:`degree_gain_cache`."""
+    return {v: cached_corrugation_gain(degree_gain_cache(dataset_dir, v), v, workers=max(1, workers),
+                                       progress=progress) for v in vehicles}

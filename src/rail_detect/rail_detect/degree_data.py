@@ -481,18 +481,18 @@ def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanCo
     if not idx:
         raise ValueError(f"dataset {root} has no generated {label} runs with healthy twins"
                          + (f" for vehicles {sorted(veh)}" if veh else ""))
-    gains = dict(gains or {})
-    if cfg.gain_normalise and defect != "corrugation":
-        raise ValueError(f"gain_normalise applies to the corrugation model only; got defect {defect!r}")
+    used_gains: dict[str, Any] = {}
     if cfg.gain_normalise:
-        missing = sorted({s.vehicle for s in specs} - set(gains))
+        if defect != "corrugation":
+            raise ValueError(f"gain_normalise applies to the corrugation model only; got defect {defect!r}")
+        given = gains or {}
+        run_vehicles = {s.vehicle for s in specs}
+        missing = sorted(run_vehicles - set(given))
         if missing:
             raise ValueError(f"gain_normalise: no corrugation gain for vehicles {missing}; "
-                             f"gains given for {sorted(gains)}")
-        gains = {v: g for v, g in gains.items() if v in {s.vehicle for s in specs}}
-    else:
-        gains = {}
-    jobs = [(root, i, cfg, gains) for i in idx]
+                             f"gains given for {sorted(given)}")
+        used_gains = {v: given[v] for v in run_vehicles}
+    jobs = [(root, i, cfg, used_gains) for i in idx]
     results: dict[int, tuple] = {}
     bar = tqdm(total=len(jobs), desc=f"stage-2 inputs {defect}", disable=not progress) if tqdm else None
     if workers > 1:
@@ -528,7 +528,7 @@ def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanCo
         fs_hz=float(fs_set.pop()),
         config=cfg,
         dataset=root,
-        gains=gains,
+        gains=used_gains,
     )
 
 

@@ -153,6 +153,7 @@ class DegreeEstimator:
         if not self.models:
             raise ValueError("model_paths must name at least one degree model file")
         self.span_before_m = None if span_before_m is None else float(span_before_m)
+        self._gains: dict[Path, Any] = {}  # model path -> CorrugationGain, parsed on first use
         if stage2_vehicles is not None:
             allowed = {str(v) for v in stage2_vehicles}
             self.models = [m for m in self.models if m.stage != 2 or m.metadata.vehicle_type in allowed]
@@ -283,14 +284,13 @@ class DegreeEstimator:
 
     def _gain_of(self, m: DegreeModel) -> Any:
         """The corrugation gain a gain-normalised model's inputs need (parsed once per model)."""
-        cache = self.__dict__.setdefault("_gains", {})
-        if m.path not in cache:
+        if m.path not in self._gains:
             from .corrugation_gain import CorrugationGain
 
             if "corrugation_gain" not in m.metadata.extra:
                 raise ModelFileError(f"{m.path.name}: gain-normalised model without extra.corrugation_gain")
-            cache[m.path] = CorrugationGain.from_dict(m.metadata.extra["corrugation_gain"])
-        return cache[m.path]
+            self._gains[m.path] = CorrugationGain.from_dict(m.metadata.extra["corrugation_gain"])
+        return self._gains[m.path]
 
     @staticmethod
     def _blocks_for(blocks: Sequence[Any], start: float, span_len: float, nw: int,

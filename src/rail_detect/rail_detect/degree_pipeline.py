@@ -437,12 +437,9 @@ def run_degree_experiments(
     models4: dict[tuple[str, str], nn.Module] = {}
     gains = dict(gains or {})
     if base_span.gain_normalise:
-        from .corrugation_gain import cached_corrugation_gain, degree_gain_cache
+        from .corrugation_gain import vehicle_gains
 
-        for v in vehicles:
-            if v not in gains:
-                gains[v] = cached_corrugation_gain(degree_gain_cache(dataset_dir, v), v, workers=max(1, workers),
-                                                   progress=progress)
+        gains.update(vehicle_gains(dataset_dir, [v for v in vehicles if v not in gains], workers, progress))
     for defect in defects:  # phase 1: data, 4-wheelset models, confusion matrices
         data = build_degree_data(dataset_dir, defect, base_span, vehicles=vehicles, workers=workers,
                                  progress=progress, gains=gains)

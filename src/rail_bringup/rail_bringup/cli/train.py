@@ -134,29 +134,15 @@ def corrugation_gain(data: Path, workers: int | None, progress: bool):
     """The dataset vehicle's simulated corrugation gain (cached in DATA/GAIN_CACHE)."""
     import json
 
-    from rail_detect.corrugation_gain import CorrugationGain, simulate_corrugation_gain
+    from rail_detect.corrugation_gain import cached_corrugation_gain
     from rail_detect.training_data import default_workers
 
     vehicles = json.loads((data / 'manifest.json').read_text()).get('sweep', {}).get('vehicles')
     if not vehicles or len(vehicles) != 1:
         raise ValueError(f'the corrugation gain needs a dataset of one vehicle type, got '
                          f'{vehicles}; use --no-corrugation-gain')
-    cache = data / GAIN_CACHE
-    if cache.is_file():
-        try:
-            gain = CorrugationGain.from_dict(json.loads(cache.read_text()))
-            if gain.vehicle == vehicles[0]:
-                print(f'corrugation gain: reusing {cache}')
-                return gain
-        except (KeyError, TypeError, ValueError, json.JSONDecodeError):
-            pass
-    gain = simulate_corrugation_gain(vehicles[0], workers=workers or default_workers(),
-                                     progress=progress)
-    try:
-        cache.write_text(json.dumps(gain.to_dict()))
-    except OSError:
-        pass
-    return gain
+    return cached_corrugation_gain(data / GAIN_CACHE, vehicles[0], workers=workers or default_workers(),
+                                   progress=progress)
 
 
 def cmd_stage1(args: argparse.Namespace) -> int | str:

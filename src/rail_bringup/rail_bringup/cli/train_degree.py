@@ -126,10 +126,9 @@ def _gains(span: Any, data_dir: str, vehicles: list[str], workers: int, progress
     """Corrugation gains of ``vehicles`` when ``span`` is gain-normalised (cached in ``data_dir``)."""
     if not span.gain_normalise:
         return {}
-    from rail_detect.corrugation_gain import cached_corrugation_gain, degree_gain_cache
+    from rail_detect.corrugation_gain import vehicle_gains
 
-    return {v: cached_corrugation_gain(degree_gain_cache(data_dir, v), v, workers=max(1, workers),
-                                       progress=progress) for v in vehicles}
+    return vehicle_gains(data_dir, vehicles, workers, progress)
 
 
 def cmd_stage2(args: argparse.Namespace) -> int | str:
