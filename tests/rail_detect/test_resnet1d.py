@@ -78,3 +78,18 @@ def test_baselines_share_input_output_and_depth_with_the_proposed_network():
     assert count_layers(RecurrentBaseline(20, cell="rnn", num_layers=4))["recurrent"] == 4
     with pytest.raises(ValueError, match="name must be one of"):
         make_baseline("transformer", 3)
+
+
+def test_head_positions_keep_where_along_the_span_the_features_lie():
+    torch.manual_seed(2)
+    m = MultiWheelsetResNet1d(15, width=4, layers=(1, 1, 1, 1), head_positions=2).eval()
+    assert m.head.fc1.in_features == 2 * m.out_channels
+    x = torch.zeros(1, 4, 5, 1024)
+    early = x.clone()
+    early[..., 10:20] = 1.0  # a pulse near the span start, far inside the first half
+    f0, f1 = m.backbone(x).view(m.out_channels, 2), m.backbone(early).view(m.out_channels, 2)
+    # the pulse moves the first half's features and leaves the second half's alone
+    assert not torch.allclose(f0[:, 0], f1[:, 0])
+    torch.testing.assert_close(f0[:, 1], f1[:, 1])
+    with pytest.raises(ValueError, match="head_positions must be >= 1"):
+        MultiWheelsetResNet1d(15, head_positions=0)

@@ -13,7 +13,8 @@ Architecture (read top to bottom, as in ``forward``)::
     for stage s = 1 .. n_stages-1:            feature fusion, then feature extraction
         f = FusionBlock1d(f, h_{s+1})         concat(f, pooled h_{s+1}) -> Conv1d(k3)+BN+ReLU -> MaxPool(2)
         f = layers[s] x BasicBlock1d          width w * 2**s
-    head: global average pool -> FC -> ReLU -> FC (adaptation / bottleneck layer) -> sigmoid -> FC
+    head: adaptive average pool to head_positions (default 1: global) -> flatten
+          -> FC -> ReLU -> FC (adaptation / bottleneck layer) -> sigmoid -> FC
     logits (N, num_classes); predict_proba applies the softmax
 
 So the wheelsets are merged in passage order, one per stage: the first fusion merges wheelset 1
@@ -241,6 +242,10 @@ class MultiWheelsetResNet1d(_ScaledInput):
         Zero the last BN of each residual block (torchvision option).
     norm_layer : callable, optional
         Normalisation module factory (default ``nn.BatchNorm1d``).
+    head_positions : int, default 1
+        Positions kept by the final adaptive average pool, flattened into the head. 1 is global
+        average pooling (position-invariant features); more keeps where along the span the
+        features lie, which a count or a length of a defect (loose fasteners, CA void) needs.
     """
 
     def __init__(
@@ -257,9 +262,12 @@ class MultiWheelsetResNet1d(_ScaledInput):
         feature_activation: str = "sigmoid",
         zero_init_residual: bool = False,
         norm_layer: NormLayer | None = None,
+        head_positions: int = 1,
     ) -> None:
         super().__init__()
         layers = tuple(int(b) for b in layers)
+        if int(head_positions) < 1:
+            raise ValueError(f"head_positions must be >= 1; got {head_positions}")
         if num_classes < 2:
             raise ValueError(f"num_classes must be >= 2; got {num_classes}")
         if len(layers) < 1 or any(b < 0 for b in layers):
@@ -271,7 +279,8 @@ class MultiWheelsetResNet1d(_ScaledInput):
         self.config = dict(num_classes=num_classes, n_wheelsets=n_wheelsets, in_channels=in_channels,
                            width=width, layers=list(layers), kernel_size=kernel_size,
                            stem_kernel=stem_kernel, fc_dims=list(fc_dims), dropout=dropout,
-                           feature_activation=feature_activation, zero_init_residual=zero_init_residual)
+                           feature_activation=feature_activation, zero_init_residual=zero_init_residual,
+                           head_positions=int(head_positions))
         self._norm_layer = norm_layer or nn.BatchNorm1d
         self.n_wheelsets = n_wheelsets
         self.in_channels = in_channels
@@ -291,8 +300,8 @@ class MultiWheelsetResNet1d(_ScaledInput):
             self.extracts.append(self._make_layer(out, out, layers[s]))
             ch = out
         self.out_channels = ch
-        self.pool = nn.AdaptiveAvgPool1d(1)
-        self.head = ClassifierHead(ch, num_classes, fc_dims, dropout, feature_activation)
+        self.pool = nn.AdaptiveAvgPool1d(int(head_positions))
+        self.head = ClassifierHead(ch * int(head_positions), num_classes, fc_dims, dropout, feature_activation)
 
         for m in self.modules():
             if isinstance(m, nn.Conv1d):
@@ -321,7 +330,7 @@ class MultiWheelsetResNet1d(_ScaledInput):
         return nn.Sequential(*mods)
 
     def backbone(self, x: Tensor) -> Tensor:
-        """Convolutional part: (N, nw, C, L) -> pooled features (N, out_channels)."""
+        """Convolutional part: (N, nw, C, L) -> pooled features (N, out_channels * head_positions)."""
         _check_input(x, self.n_wheelsets, self.in_channels)
         x = self._scaled(x)
         branches = [ext(stem(x[:, i])) for i, (stem, ext) in enumerate(zip(self.stems, self.extract0))]
