@@ -93,3 +93,14 @@ def test_head_positions_keep_where_along_the_span_the_features_lie():
     torch.testing.assert_close(f0[:, 1], f1[:, 1])
     with pytest.raises(ValueError, match="head_positions must be >= 1"):
         MultiWheelsetResNet1d(15, head_positions=0)
+
+
+def test_settings_give_every_convolutional_network_the_same_positional_head():
+    from rail_detect.degree_pipeline import DegreeTrainSettings, build_model
+
+    st = DegreeTrainSettings(width=4, head_positions=8)
+    for arch in ("proposed", "cnn", "resnet"):
+        m = build_model(arch, "fastener_looseness", 4, st).eval()
+        assert m.head.fc1.in_features == 8 * 4 * 2 ** 3, arch
+        assert m.config["head_positions"] == 8
+        assert m(torch.randn(2, 4, 5, 512)).shape == (2, 15)

@@ -4,7 +4,9 @@ All take the same input as :class:`~rail_detect.resnet1d.MultiWheelsetResNet1d`,
 ``(N, n_wheelsets, 5, L)``, but without the wheelset-by-wheelset fusion: the wheelsets are
 stacked as ``n_wheelsets * 5`` input channels from the first layer on. All end in the same
 output structure (:class:`~rail_detect.resnet1d.ClassifierHead`: three FC layers, logits,
-softmax in ``predict_proba``) and expose ``features(x)`` (the adaptation layer).
+softmax in ``predict_proba``) and expose ``features(x)`` (the adaptation layer). The CNN and
+the plain ResNet pool their last stage to ``head_positions`` positions as the proposed network
+does; the recurrent models hand their last hidden state to the head.
 
 Layer counts ("the number of network layers ... are the same", §5.2):
 
@@ -47,14 +49,16 @@ class _ConvStackBaseline(_ScaledInput):
         fc_dims: Sequence[int] = (128, 64),
         dropout: float = 0.2,
         feature_activation: str = "sigmoid",
+        head_positions: int = 1,
     ) -> None:
         super().__init__()
         layers = tuple(int(b) for b in layers)
-        if num_classes < 2 or len(layers) < 1 or n_wheelsets < 1:
-            raise ValueError("num_classes must be >= 2, layers non-empty, n_wheelsets >= 1")
+        if num_classes < 2 or len(layers) < 1 or n_wheelsets < 1 or int(head_positions) < 1:
+            raise ValueError("num_classes must be >= 2, layers non-empty, n_wheelsets >= 1, head_positions >= 1")
         self.config = dict(num_classes=num_classes, n_wheelsets=n_wheelsets, in_channels=in_channels,
                            width=width, layers=list(layers), kernel_size=kernel_size,
-                           stem_kernel=stem_kernel, fc_dims=list(fc_dims), dropout=dropout, feature_activation=feature_activation)
+                           stem_kernel=stem_kernel, fc_dims=list(fc_dims), dropout=dropout, feature_activation=feature_activation,
+                           head_positions=int(head_positions))
         self.n_wheelsets = n_wheelsets
         self.in_channels = in_channels
         self._init_scale(in_channels)
@@ -71,8 +75,8 @@ class _ConvStackBaseline(_ScaledInput):
                                         self._blocks(out, layers[s], kernel_size)))
             ch = out
         self.stages = nn.Sequential(*stages)
-        self.pool = nn.AdaptiveAvgPool1d(1)
-        self.head = ClassifierHead(ch, num_classes, fc_dims, dropout, feature_activation)
+        self.pool = nn.AdaptiveAvgPool1d(int(head_positions))
+        self.head = ClassifierHead(ch * int(head_positions), num_classes, fc_dims, dropout, feature_activation)
         for m in self.modules():
             if isinstance(m, nn.Conv1d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
