@@ -42,7 +42,7 @@ def _fake_data(n: int, vehicle: str, defect: str = "ca_void") -> DegreeData:
 
 
 def test_stage2_and_stage3_model_files_carry_and_check_their_metadata(tmp_path):
-    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8), head_positions=2)
     src, tgt = _fake_data(6, "CRH3"), _fake_data(6, "CRH2")
     m = build_model("proposed", "ca_void", 4, st)
     p2 = save_torch_model(tmp_path / "stage2_ca_void_CRH3.pt", m,
@@ -52,6 +52,7 @@ def test_stage2_and_stage3_model_files_carry_and_check_their_metadata(tmp_path):
     assert meta.vehicle_type == "CRH3" and meta.span_length_m == 12.0 and meta.metrics["test_accuracy"] == 0.5
     assert meta.class_definitions["values"][-1] == 6.5 and meta.extra["span"]["samples"] == 64
     assert meta.extra["settings"]["width"] == 4 and meta.extra["dataset"] == "data/x"
+    assert m2.config["head_positions"] == 2  # rebuilt with the positional head it was trained with
     with torch.no_grad():
         np.testing.assert_array_equal(m2(torch.as_tensor(src.X)).numpy(), m.eval()(torch.as_tensor(src.X)).numpy())
     p3 = save_torch_model(tmp_path / "stage3.pt", m, stage3_metadata(m, meta, tgt, "CRH2", "mfmm", st, {}))

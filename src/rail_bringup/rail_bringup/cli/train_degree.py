@@ -57,6 +57,9 @@ def _train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, default=60)
     p.add_argument("--patience", type=int, default=12, help="early-stopping patience, epochs (default 12)")
     p.add_argument("--width", type=int, default=16, help="network width (default 16)")
+    p.add_argument("--head-positions", type=int, default=1,
+                   help="positions kept by the network's final pool (default 1: global average; "
+                        "16 for fastener counts and CA void lengths)")
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--lr", type=float, default=2e-3, help="learning rate (stage 3: --lr / 4)")
     p.add_argument("--dropout", type=float, default=0.2)
@@ -107,7 +110,7 @@ def _settings(args: argparse.Namespace, **extra: Any) -> Any:
     return DegreeTrainSettings(width=args.width, epochs=args.epochs, patience=args.patience, seed=args.seed,
                                num_threads=args.threads, batch_size=args.batch_size, lr=args.lr,
                                transfer_lr=args.lr / 4, dropout=args.dropout,
-                               feature_activation=args.feature_activation,
+                               feature_activation=args.feature_activation, head_positions=args.head_positions,
                                transfer_epochs=args.transfer_epochs, **extra)
 
 
