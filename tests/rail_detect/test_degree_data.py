@@ -159,3 +159,16 @@ def test_gain_normalisation_names_what_is_missing(tiny_dataset):
     cfg = DegreeSpanConfig(**{**SPAN.to_dict(), "gain_normalise": True})
     with pytest.raises(ValueError, match="corrugation model only"):
         build_degree_data(tiny_dataset, "ca_void", cfg, progress=False, gains={"CRH3": _linear_gain()})
+
+
+def test_svm_feature_vectors_are_the_same_from_one_or_two_processes(tiny_dataset):
+    from rail_detect.degree_pipeline import svm_features
+
+    # FEA2 needs >= 256 samples: 12 m at 350 km/h and 2.5 kHz is 309
+    span = DegreeSpanConfig(span_length_m=12.0, span_before_m=1.0, samples=256, noise_percent=2.0)
+    d = build_degree_data(tiny_dataset, "ca_void", span, progress=False)
+    names, one = svm_features(tiny_dataset, d, workers=1)
+    names2, two = svm_features(tiny_dataset, d, workers=2)
+    assert one.shape == (2, len(names)) and names2 == names and np.all(np.isfinite(one))
+    np.testing.assert_array_equal(one, two)  # rows in the data's order, whatever the pool does
+    assert not np.allclose(one[0], one[1])  # 250 and 350 km/h runs give different features

@@ -278,53 +278,64 @@ def _signed_log(x: np.ndarray) -> np.ndarray:
     return np.sign(x) * np.log10(1.0 + np.abs(x))
 
 
-def svm_features(dataset_dir: str | Path, data: DegreeData) -> tuple[list[str], np.ndarray]:
-    """Feature vectors of the samples of ``data``: FEA1 (corrugation) or FEA2 (support defects).
-
-    Computed on wheelset 1's time record of the span (corrugation: the corrugated stretch), with
-    the same noise as the stage-2 input; FEA2 compares against the healthy twin.
-    """
+def _svm_feature_row(args: tuple) -> tuple[list[str], np.ndarray]:
+    """Feature vector of one run (a process-pool job): (dataset_dir, run_id, defect, config)."""
     from rail_sim.dataset.store import Dataset
 
     from .degree_data import _noisy, decimate_record, span_start_m, wheelset_span_records
 
-    cfg = data.config
-    rows: list[np.ndarray] = []
-    names: list[str] = []
+    dataset_dir, rid, defect, cfg = args
     with Dataset(dataset_dir) as ds:
-        for rid in data.run_id:
-            i = ds.index_of(str(rid))
-            spec, run = ds.specs[i], ds[i]
-            t = ds.twin_of(i)
-            twin, tspec = ds[t], ds.specs[t]
-            meas, fs = decimate_record(run.accel, run.sample_rate_hz, cfg.sampling_hz)
-            meas = _noisy(meas, cfg.noise_percent, spec.noise_seed)
-            if data.defect == "corrugation":
-                from rail_features.corrugation import fea1
+        i = ds.index_of(str(rid))
+        spec, run = ds.specs[i], ds[i]
+        t = ds.twin_of(i)
+        twin, tspec = ds[t], ds.specs[t]
+    meas, fs = decimate_record(run.accel, run.sample_rate_hz, cfg.sampling_hz)
+    meas = _noisy(meas, cfg.noise_percent, spec.noise_seed)
+    if defect == "corrugation":
+        from rail_features.corrugation import fea1
 
-                length = min(float(spec.defect.get("length_m", cfg.span_length_m)),
-                             cfg.span_length_m - cfg.span_before_m)
-                rec = wheelset_span_records(meas, fs, run.speed_mps, run.start_mileage_m,
-                                            run.wheelset_offsets_m, float(spec.defect["start_m"]), length)
-                names, v = fea1(rec[0, 0], fs, run.speed_mps, trials=cfg.wavelength_trials,
-                                seed=int(spec.noise_seed) % (2 ** 32))
-            else:
-                from rail_features.support_indices import fea2
-                import warnings
+        length = min(float(spec.defect.get("length_m", cfg.span_length_m)),
+                     cfg.span_length_m - cfg.span_before_m)
+        rec = wheelset_span_records(meas, fs, run.speed_mps, run.start_mileage_m,
+                                    run.wheelset_offsets_m, float(spec.defect["start_m"]), length)
+        names, v = fea1(rec[0, 0], fs, run.speed_mps, trials=cfg.wavelength_trials,
+                        seed=int(spec.noise_seed) % (2 ** 32))
+    else:
+        import warnings
 
-                ref, _ = decimate_record(twin.accel, twin.sample_rate_hz, cfg.sampling_hz)
-                ref = _noisy(ref, cfg.noise_percent, (int(tspec.noise_seed) * 7919 + 1) % (2 ** 63))
-                start = span_start_m(spec.defect, cfg)
-                m = wheelset_span_records(meas, fs, run.speed_mps, run.start_mileage_m, run.wheelset_offsets_m,
-                                          start, cfg.span_length_m)
-                r = wheelset_span_records(ref, fs, twin.speed_mps, twin.start_mileage_m, twin.wheelset_offsets_m,
-                                          start, cfg.span_length_m)
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", UserWarning)
-                    names, v = fea2(m[0, 0], m[0, 1], fs, run.speed_mps, r[0, 0], r[0, 1])
-                names = list(names)
-            rows.append(_signed_log(np.asarray(v, dtype=float)))
-    return names, np.stack(rows)
+        from rail_features.support_indices import fea2
+
+        ref, _ = decimate_record(twin.accel, twin.sample_rate_hz, cfg.sampling_hz)
+        ref = _noisy(ref, cfg.noise_percent, (int(tspec.noise_seed) * 7919 + 1) % (2 ** 63))
+        start = span_start_m(spec.defect, cfg)
+        m = wheelset_span_records(meas, fs, run.speed_mps, run.start_mileage_m, run.wheelset_offsets_m,
+                                  start, cfg.span_length_m)
+        r = wheelset_span_records(ref, fs, twin.speed_mps, twin.start_mileage_m, twin.wheelset_offsets_m,
+                                  start, cfg.span_length_m)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            names, v = fea2(m[0, 0], m[0, 1], fs, run.speed_mps, r[0, 0], r[0, 1])
+    return list(names), _signed_log(np.asarray(v, dtype=float))
+
+
+def svm_features(dataset_dir: str | Path, data: DegreeData, workers: int = 1) -> tuple[list[str], np.ndarray]:
+    """Feature vectors of the samples of ``data``: FEA1 (corrugation) or FEA2 (support defects).
+
+    Computed on wheelset 1's time record of the span (corrugation: the corrugated stretch), with
+    the same noise as the stage-2 input; FEA2 compares against the healthy twin. ``workers``
+    processes share the runs (about 1 s per run for FEA2); the rows keep ``data``'s order.
+    """
+    jobs = [(str(dataset_dir), str(rid), data.defect, data.config) for rid in data.run_id]
+    if workers > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers) as pool:
+            out = list(pool.map(_svm_feature_row, jobs, chunksize=8))
+    else:
+        out = [_svm_feature_row(j) for j in jobs]
+    names = out[0][0] if out else []
+    return names, np.stack([row for _, row in out])
 
 
 def svm_degree_baseline(F_train: np.ndarray, y_train: np.ndarray, F_test: np.ndarray, y_test: np.ndarray,
@@ -535,8 +546,8 @@ def run_degree_experiments(
             n_cls = degree_classes(defect).num_classes
             for v in vehicles:
                 _log(f"{defect} {v}: SVM on feature vectors", progress)
-                _, f_tr = svm_features(dataset_dir, train_of[v])
-                _, f_te = svm_features(dataset_dir, test_of[v])
+                _, f_tr = svm_features(dataset_dir, train_of[v], workers)
+                _, f_te = svm_features(dataset_dir, test_of[v], workers)
                 res["table11"][defect][v]["svm"] = svm_degree_baseline(f_tr, train_of[v].y, f_te, test_of[v].y,
                                                                        n_cls, st.seed)["accuracy"]
                 save()
