@@ -183,6 +183,8 @@ def test_a_gain_normalised_corrugation_model_carries_its_gain_and_streams_its_tr
     with torch.no_grad():
         p = torch.softmax(m2(torch.as_tensor(d.X[:1])), 1)[0].numpy()
     assert e.label == int(p.argmax()) and e.confidence == pytest.approx(float(p.max()), rel=1e-3)
+    # the gain the model carries is offered to stage 1 for the vehicle it was trained for
+    assert DegreeEstimator([path]).corrugation_gains() == {"CRH3": gain}
     # a model file that lost its gain is refused with the reason
     _, meta = load_torch_model(path)
     meta.extra.pop("corrugation_gain")

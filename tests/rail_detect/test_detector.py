@@ -247,3 +247,25 @@ def test_support_windows_wait_for_the_wheel_rule_to_judge_every_wheelset(models)
         out += det.flush()
         ids = {d.defect_id: d.defect_type for d in out if d.defect_type != 'wheel_flat'}
         assert sorted(ids.values()) == expected
+
+
+def test_the_depth_estimate_uses_the_gain_of_the_running_vehicle_type(models):
+    """Stage 1 reads depth with the gain of the vehicle type in the window's message."""
+    import dataclasses
+
+    seen = []
+
+    class Spy(type(models)):
+        def fea1_input(self, X, wheelset, gain=None):
+            seen.append(gain)
+            return np.atleast_2d(np.asarray(X, dtype=float))
+
+    spy = Spy(**{f.name: getattr(models, f.name) for f in dataclasses.fields(models)})
+    crh2_gain = object()  # stands for a CorrugationGain: only its identity is checked here
+    det = StreamingDetector(spy, corrugation_gains={'CRH2': crh2_gain})
+    rng = np.random.default_rng(4)
+    for vehicle, expected in (('CRH2', crh2_gain), ('CRH3', None)):
+        seen.clear()
+        recs = [dataclasses.replace(r, vehicle_type=vehicle) for r in pass_over({1: 3}, 'fea1', 2, 20.0, rng)]
+        run(det, recs)
+        assert seen and all(g is expected for g in seen), vehicle

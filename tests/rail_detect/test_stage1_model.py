@@ -1,6 +1,7 @@
 """The stage-1 bundle: save/load keeps predictions; a missing or mismatched model is refused."""
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -249,6 +250,11 @@ def test_depth_estimate_carries_classifier1_to_an_unseen_speed(tmp_path):
     np.testing.assert_array_equal(back.classifier1.predict(back.fea1_input(
         td.fea1.X[split['fea1']], td.fea1.wheelset[split['fea1']])), models.classifier1.predict(X))
     assert with_depth_estimate(td.fea1, None) is td.fea1
+    # another vehicle's gain, twice as large, reads half the depth from the same rows
+    g = _gain_table()
+    twice = dataclasses.replace(g, log_gain=np.asarray(g.log_gain) + np.log(2.0))
+    rows, ws = td.fea1.X[split['fea1']], td.fea1.wheelset[split['fea1']]
+    np.testing.assert_allclose(models.fea1_input(rows, ws, twice)[:, -1], 0.5 * X[:, -1], rtol=1e-6)
     # the detector appends the estimate itself; a wheelset the gain never saw is dropped, named
     from rail_detect.detector import StreamingDetector
     from rail_msgs_py.codecs import TrackFeatureVector

@@ -282,6 +282,17 @@ class DegreeEstimator:
                               stage=stage, model_version=chosen.version, model_vehicle_type=meta.vehicle_type,
                               vehicle_mismatch=mismatch, span_start_m=start, span_length_m=span_len)
 
+    def corrugation_gains(self) -> dict[str, Any]:
+        """Vehicle type -> CorrugationGain carried by the corrugation models (stage 2 first, then
+        the target vehicles of stage 3); the stage-1 detector reads depth with these."""
+        out: dict[str, Any] = {}
+        for stage in (2, 3):
+            for m in self.models:
+                if (m.stage == stage and m.defect == "corrugation" and m.metadata.vehicle_type not in out
+                        and "corrugation_gain" in m.metadata.extra):
+                    out[m.metadata.vehicle_type] = self._gain_of(m)
+        return out
+
     def _gain_of(self, m: DegreeModel) -> Any:
         """The corrugation gain a gain-normalised model's inputs need (parsed once per model)."""
         if m.path not in self._gains:

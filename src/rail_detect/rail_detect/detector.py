@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -148,11 +148,17 @@ class StreamingDetector:
     ----------
     models : Stage1Models
     config : DetectorConfig, optional
+    corrugation_gains : mapping of vehicle type to CorrugationGain, optional
+        Gains of vehicle types other than the stage-1 model's: the depth estimate of a window is
+        computed with the gain of the vehicle type in its message (the model's own gain when
+        that type has none here).
     """
 
-    def __init__(self, models: Stage1Models, config: DetectorConfig | None = None) -> None:
+    def __init__(self, models: Stage1Models, config: DetectorConfig | None = None,
+                 corrugation_gains: Mapping[str, Any] | None = None) -> None:
         self.models = models
         self.config = config or DetectorConfig()
+        self.corrugation_gains: dict[str, Any] = dict(corrugation_gains or {})
         c = self.config
         common = dict(n_wheelsets=c.n_wheelsets, max_gap_cells=c.max_gap_cells,
                       min_cells=c.min_cells, min_confidence=c.min_confidence)
@@ -224,7 +230,7 @@ class StreamingDetector:
             return []
         if fs == 'fea1':
             try:
-                x = self.models.fea1_input(x, vec.wheelset)
+                x = self.models.fea1_input(x, vec.wheelset, self.corrugation_gains.get(self.vehicle_type))
             except ValueError as exc:
                 self.windows_rejected += 1
                 self.last_error = f'fea1 window at {vec.mileage_start_m:.1f} m: {exc}'

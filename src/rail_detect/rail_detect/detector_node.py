@@ -93,6 +93,8 @@ class DetectorNode(Node):
             wheel_wait_m=float(self.get_parameter('wheel_wait_m').value))
         self.detector = StreamingDetector(self.models, self.config)
         self.degrees = self._degree_attacher()
+        if self.degrees is not None:  # the running vehicle's gain for stage 1's depth estimate
+            self.detector.corrugation_gains = self.degrees.estimator.corrugation_gains()
         self.pub = self.create_publisher(DefectReport, topics.DEFECTS, qos.LATCHED.to_rclpy())
         self.create_subscription(TrackFeatures, topics.TRACK_FEATURES, self._on_track,
                                  qos.DATA.to_rclpy())

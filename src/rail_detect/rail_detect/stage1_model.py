@@ -126,12 +126,16 @@ class Stage1Models:
         n1 = _fea_names()[0]
         return n1 + (DEPTH_ESTIMATE_NAME,) if self.corrugation_gain is not None else n1
 
-    def fea1_input(self, X: Any, wheelset: Any) -> np.ndarray:
-        """Classifier-1 input rows from FEA1 rows (shape (n, 12) or (12,)) and wheelsets."""
+    def fea1_input(self, X: Any, wheelset: Any, gain: CorrugationGain | None = None) -> np.ndarray:
+        """Classifier-1 input rows from FEA1 rows (shape (n, 12) or (12,)) and wheelsets.
+
+        ``gain`` replaces the model's own gain for the depth estimate: the running vehicle's
+        gain, so that a vehicle other than the training one reads depth in the same units.
+        """
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if self.corrugation_gain is None:
             return X
-        return append_depth_estimate(X, _fea_names()[0], wheelset, self.corrugation_gain)[0]
+        return append_depth_estimate(X, _fea_names()[0], wheelset, gain or self.corrugation_gain)[0]
 
     @property
     def version(self) -> str:
