@@ -155,3 +155,19 @@ def test_stratified_split_and_input_checks():
     assert predict_labels(m, X).shape == (4,)
     with pytest.raises(ValueError, match="Xt_unlabelled must have per-sample shape"):
         fit_transfer(m, X, yy, X[:, :, :, :100], progress=False)
+
+
+def test_selecting_on_validation_accuracy_keeps_the_most_accurate_epoch():
+    X, y = _spans(12, 3, amps=[0.5, 1.0, 1.5], freqs=[0.05, 0.1, 0.15], L=128)
+    model, hist = fit_degree_model(X, y, num_classes=3, val_fraction=0.25, epochs=30, batch_size=8, lr=3e-3,
+                                   patience=30, model_kwargs=TINY, seed=0, progress=False, num_threads=1,
+                                   select_on="val_accuracy")
+    acc, loss = np.array(hist["val_acc"]), np.array(hist["val_loss"])
+    top = np.flatnonzero(np.isclose(acc, acc.max()))
+    best = top[np.argmin(loss[top])]  # ties go to the lower validation loss
+    assert hist["best_epoch"] == hist["epoch"][best]
+    assert best != int(np.argmin(loss))  # on this data the loss criterion would keep another epoch
+    val = np.array(hist["val_indices"])
+    assert evaluate_accuracy(model, X[val], y[val]) == pytest.approx(acc.max())  # those weights restored
+    with pytest.raises(ValueError, match="select_on must be 'val_loss' or 'val_accuracy'"):
+        fit_degree_model(X, y, select_on="accuracy", progress=False)

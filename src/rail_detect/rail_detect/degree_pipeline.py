@@ -82,6 +82,8 @@ class DegreeTrainSettings:
         pooling). A count or a length needs where along the span the response lies: with 16,
         the CRH3 fastener model went from 68 to 98 % held out.
     epochs, batch_size, lr, weight_decay, patience, val_fraction : stage-2 schedule
+    select_on : {"val_loss", "val_accuracy"}
+        What picks the best epoch of stage 2 (:func:`~rail_detect.degree_training.fit_degree_model`).
     transfer_epochs, transfer_lr : stage-3 schedule
     k_scale : tuple of 3 floats
         Multipliers applied to a method's (k1, k2, k3) (MFMM weights = k_scale).
@@ -104,6 +106,7 @@ class DegreeTrainSettings:
     lr: float = 2e-3
     weight_decay: float = 1e-4
     patience: int = 12
+    select_on: str = "val_loss"
     val_fraction: float = 0.2
     transfer_epochs: int = 15
     transfer_lr: float = 5e-4
@@ -191,7 +194,8 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
     return fit_degree_model(
         _inputs(train, nw), train.y, num_classes=degree_classes(train.defect).num_classes, model=model,
         val_fraction=st.val_fraction, epochs=st.epochs, batch_size=st.batch_size, lr=st.lr,
-        weight_decay=st.weight_decay, patience=st.patience, seed=st.seed, checkpoint_dir=checkpoint_dir,
+        weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
+        checkpoint_dir=checkpoint_dir,
         progress=progress, device=device, num_threads=st.num_threads)
 
 

@@ -188,6 +188,7 @@ def fit_degree_model(
     device: str | torch.device | None = None,
     num_threads: int | None = None,
     stop_at_train_accuracy: float | None = None,
+    select_on: str = "val_loss",
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 degree network.
 
@@ -221,6 +222,12 @@ def fit_degree_model(
     stop_at_train_accuracy : float, optional
         Also stop once the accuracy on the training split, evaluated in eval mode after the
         epoch, reaches this value (e.g. 1.0); recorded as ``train_eval_acc``.
+    select_on : {"val_loss", "val_accuracy"}, default "val_loss"
+        What picks the best epoch and counts patience. ``val_accuracy``: the highest validation
+        accuracy, ties going to the lower validation loss (the loss keeps rising once the network
+        grows confident on its few wrong runs while the accuracy still improves). The learning
+        rate schedule follows the validation loss either way. Without a validation split both
+        use the training loss.
 
     Returns
     -------
@@ -237,6 +244,8 @@ def fit_degree_model(
     yt = _as_labels(ya, n, num_classes, "y")
     if epochs < 1 or batch_size < 1 or patience < 1:
         raise ValueError("epochs, batch_size and patience must be >= 1")
+    if select_on not in ("val_loss", "val_accuracy"):
+        raise ValueError(f"select_on must be 'val_loss' or 'val_accuracy'; got {select_on!r}")
     dev = resolve_device(device)
     train_idx, val_idx = stratified_split(ya, val_fraction, seed)
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
@@ -258,7 +267,7 @@ def fit_degree_model(
         Xva, yva = Xt[val_idx], yt[val_idx]
         hist: dict[str, list[float]] = {k: [] for k in
                                         ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "time_s")}
-        best_loss, best_epoch, best_state, bad = math.inf, 0, None, 0
+        best_loss, best_acc, best_epoch, best_state, bad = math.inf, -1.0, 0, None, 0
         stopped_early = False
         bar = _progress(range(1, epochs + 1), progress, "stage 2")
         for epoch in bar:
@@ -291,8 +300,13 @@ def fit_degree_model(
                          ("val_loss", val_loss), ("val_acc", val_acc), ("lr", opt.param_groups[0]["lr"]),
                          ("time_s", time.perf_counter() - t0)):
                 hist[k].append(v)
-            if monitored < best_loss - 1e-6:
-                best_loss, best_epoch, bad = monitored, epoch, 0
+            if select_on == "val_accuracy" and len(val_idx):
+                better = val_acc > best_acc + 1e-9 or (abs(val_acc - best_acc) <= 1e-9
+                                                        and monitored < best_loss - 1e-6)
+            else:
+                better = monitored < best_loss - 1e-6
+            if better:
+                best_loss, best_acc, best_epoch, bad = monitored, val_acc, epoch, 0
                 best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
                 if ckpt is not None:
                     _save_checkpoint(ckpt / "best.pt", model, epoch, hist)
