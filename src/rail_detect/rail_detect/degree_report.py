@@ -148,9 +148,11 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
             for d, cv in setup["counts"].items()))
         lines.append("")
     def network(s: dict[str, Any]) -> str:
-        return (f"width {s.get('width')}, layers {s.get('layers')}, FC {s.get('fc_dims')}; "
-                f"up to {s.get('epochs')} epochs, early stopping (patience {s.get('patience')}) on a "
-                f"{s.get('val_fraction')} validation split of the training runs; transfer "
+        head = f", positional head {s['head_positions']}" if int(s.get("head_positions") or 1) > 1 else ""
+        best = s.get("select_on", "val_loss").replace("val_", "validation ")
+        return (f"width {s.get('width')}, layers {s.get('layers')}, FC {s.get('fc_dims')}{head}; "
+                f"up to {s.get('epochs')} epochs, early stopping (patience {s.get('patience')}, best epoch by "
+                f"{best}) on a {s.get('val_fraction')} validation split of the training runs; transfer "
                 f"{s.get('transfer_epochs')} epochs, k = {s.get('k_scale')}, target BatchNorm "
                 f"{s.get('target_batchnorm')}; seed {s.get('seed')}")
 
