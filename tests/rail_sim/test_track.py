@@ -103,3 +103,31 @@ def test_bad_parameters_raise():
 def test_sine_shapes_vanish_at_segment_ends():
     S = sine_shapes(np.array([0.0, 52.0]), 52.0, 30)
     assert np.abs(S).max() < 1e-12
+
+
+def test_rigid_slab_modes_are_bounce_pitch_roll_whatever_basis_eigh_returns(monkeypatch):
+    """The three rigid modes are degenerate (omega = 0): LAPACK may return any basis of them
+    (it differs between CPUs and thread counts). The modes must not depend on that choice."""
+    p = TrackParameters().slab
+    plain = build_slab_modes(p)
+    rot = np.linalg.qr(np.random.default_rng(7).standard_normal((3, 3)))[0]
+    eigh = scipy.linalg.eigh
+
+    def rotated_eigh(K, M):
+        om2, vec = eigh(K, M)
+        vec = vec.copy()
+        vec[:, :3] = vec[:, :3] @ rot
+        return om2, vec
+
+    monkeypatch.setattr(scipy.linalg, "eigh", rotated_eigh)
+    turned = build_slab_modes(p)
+    np.testing.assert_allclose(turned.coeffs, plain.coeffs, atol=1e-12 * np.abs(plain.coeffs).max())
+    # bounce is uniform, pitch linear in x, roll linear in y, each mass-normalised
+    x = np.array([0.3, p.length_m / 2, p.length_m - 0.3, 1.0])
+    y = np.array([-1.0, 0.0, 1.0, 0.5])
+    s = plain.shape(x, y)
+    np.testing.assert_allclose(s[:, 0], 1.0 / np.sqrt(p.mass), rtol=1e-9)
+    off = x[[0, 2, 3]] - p.length_m / 2
+    np.testing.assert_allclose(s[[0, 2, 3], 1] / off, s[0, 1] / off[0], rtol=1e-6)
+    np.testing.assert_allclose(s[:, 2][[0, 2, 3]] / y[[0, 2, 3]], s[0, 2] / y[0], rtol=1e-6)
+    assert s[2, 1] > 0 and s[2, 2] > 0

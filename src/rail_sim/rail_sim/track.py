@@ -274,6 +274,19 @@ def build_slab_modes(p: SlabParameters, n_quad: tuple = (64, 32)) -> SlabModes:
     K = 0.5 * (K + K.T)
     om2, vec = scipy.linalg.eigh(K, M)
     om2 = np.clip(om2, 0.0, None)
+    # The three rigid modes share omega = 0, so eigh may return any M-orthonormal basis of their
+    # space, and which one depends on the LAPACK build, the CPU and the thread count. Rotate it
+    # into bounce, pitch, roll (in that order) so the modes are the same on every machine.
+    rigid = np.flatnonzero(om2 <= 1e-6 * om2.max())
+    if rigid.size == 3:
+        XX, YY = np.meshgrid(xs - p.length_m / 2, ys - p.width_m / 2, indexing='ij')
+        targets = np.stack([np.ones(XX.size), XX.ravel(), YY.ravel()], axis=1)
+        shapes = w.T @ vec[:, rigid]                              # (quadrature points, n_rigid)
+        A = shapes.T @ (rho_h * Wf[:, None] * targets)            # M-projections of the targets
+        Q, R = np.linalg.qr(A)
+        Q = Q * np.where(np.diag(R) < 0, -1.0, 1.0)               # positive bounce / pitch / roll
+        vec[:, rigid] = vec[:, rigid] @ Q
+        om2[rigid] = 0.0
     return SlabModes(params=p, omega2=om2, coeffs=vec)
 
 
