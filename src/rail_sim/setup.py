@@ -25,7 +25,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ] + _data('config') + _data('models'),
-    install_requires=['numpy', 'scipy', 'numba', 'pyyaml', 'h5py', 'tqdm'],
+    install_requires=['numpy', 'scipy', 'numba', 'pyyaml', 'h5py', 'tqdm', 'threadpoolctl'],
     zip_safe=False,
     maintainer='railmon maintainers',
     maintainer_email='maintainers@railmon.dev',

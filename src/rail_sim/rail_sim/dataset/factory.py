@@ -40,12 +40,19 @@ def _resolve(runner: str) -> Runner:
 
 
 def simulate_shard(runner: str, specs: Sequence[dict[str, Any]]) -> list[tuple[dict, RunData]]:
-    """Simulate the runs of one shard (executed in a worker process or on a Dask worker)."""
+    """Simulate the runs of one shard (executed in a worker process or on a Dask worker).
+
+    BLAS runs on one thread here, as on a Dask worker: its sums round differently with another
+    thread count, and a dataset must not depend on where its shards ran (parallelism is across runs).
+    """
+    from threadpoolctl import threadpool_limits
+
     fn = _resolve(runner)
     out = []
-    for d in specs:
-        spec = RunSpec.from_dict(d)
-        out.append((d, fn(spec)))
+    with threadpool_limits(limits=1, user_api="blas"):
+        for d in specs:
+            spec = RunSpec.from_dict(d)
+            out.append((d, fn(spec)))
     return out
 
 
