@@ -134,8 +134,12 @@ def test_echo_and_info_of_unknown_topic_are_one_line_errors(talker) -> None:
     assert result.stderr.splitlines() == ["Unknown topic '/no/such/topic'"]
 
 
-def test_hz_prints_the_two_line_format_at_the_publish_rate(talker) -> None:
-    proc = spawn([RAILMON, 'topic', 'hz', ACC_TOPIC, '--window', '50'])
+@pytest.mark.parametrize('sigint_inherited', ['default', 'ignored'])
+def test_hz_prints_the_two_line_format_at_the_publish_rate(talker, sigint_inherited: str) -> None:
+    # 'ignored': started as a background job of a script (`railmon topic hz ... &`), where SIGINT
+    # comes in ignored; SIGINT must still stop it with status 2
+    ignore = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_inherited == 'ignored' else None
+    proc = spawn([RAILMON, 'topic', 'hz', ACC_TOPIC, '--window', '50'], preexec_fn=ignore)
     lines: list[str] = []
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline and \

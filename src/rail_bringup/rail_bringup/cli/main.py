@@ -76,6 +76,9 @@ def main(argv: Sequence[str] | None = None) -> int | str:
     in_main_thread = threading.current_thread() is threading.main_thread()
     if in_main_thread:
         previous = signal.signal(signal.SIGTERM, _raise_external_shutdown)
+        # Ctrl-C / SIGINT stops the verb also when railmon was started as a background job of a
+        # script, which inherits SIGINT as ignored (Python then keeps it ignored).
+        previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         rc = func(args)
     except KeyboardInterrupt:
@@ -91,6 +94,7 @@ def main(argv: Sequence[str] | None = None) -> int | str:
     finally:
         if in_main_thread:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
     return rc if rc is not None else 0
 
 
