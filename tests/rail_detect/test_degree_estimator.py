@@ -86,6 +86,27 @@ def test_estimator_attaches_the_degree_of_the_training_path_to_a_span_of_recorde
     assert e.span_start_m == pytest.approx(start - 1.0) and e.span_length_m == 8.0
 
 
+def test_a_seed_ensemble_model_file_gives_the_mean_probability_of_its_members(tiny_dataset, model_dir, tmp_path):
+    from rail_detect.ensemble import SeedEnsemble
+
+    _, d, m2, m3 = model_dir
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8), ensemble=2)
+    ens = SeedEnsemble.from_models([m2, m3]).eval()
+    save_torch_model(tmp_path / "stage2_ca_void_CRH3.pt", ens, stage2_metadata(ens, d, "CRH3", {}, st))
+    est = DegreeEstimator.from_directory(tmp_path)
+    with Dataset(tiny_dataset) as ds:
+        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
+        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    start = spec.defect["start_m"]
+    e = est.estimate("ca_void", start, _blocks(run, 250, "CRH3"), _reference(twin, start - 1.0, 8.0),
+                     reference_speed_mps=twin.speed_mps)
+    j = int(np.flatnonzero(d.run_id == spec.run_id)[0])
+    x = torch.as_tensor(d.X[j:j + 1])
+    with torch.no_grad():
+        p = 0.5 * (torch.softmax(m2(x), 1) + torch.softmax(m3(x), 1))[0].numpy()
+    assert e.label == int(p.argmax()) and e.confidence == pytest.approx(float(p.max()), rel=1e-4)
+
+
 def test_estimator_uses_the_adapted_model_for_the_other_vehicle_type(tiny_dataset, model_dir):
     out, *_ = model_dir
     est = DegreeEstimator.from_directory(out)

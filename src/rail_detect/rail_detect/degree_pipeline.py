@@ -37,6 +37,7 @@ from torch import nn
 from .degree_classes import degree_classes
 from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, held_out_split
 from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels
+from .ensemble import SeedEnsemble
 from .model_store import ModelMetadata, degree_model_metadata
 from .resnet1d import MultiWheelsetResNet1d
 from .sequence_baselines import make_baseline
@@ -50,6 +51,8 @@ __all__ = [
     "train_degree",
     "evaluate_degree",
     "transfer_degree",
+    "ensemble_history",
+    "best_epoch_and_val_accuracy",
     "stage2_metadata",
     "stage3_metadata",
     "svm_features",
@@ -90,6 +93,11 @@ class DegreeTrainSettings:
     target_batchnorm : bool
         Stage 3: re-estimate BatchNorm statistics on the unlabelled target runs after training.
     seed : int
+    ensemble : int, default 1
+        Members of a seed ensemble (:class:`~rail_detect.ensemble.SeedEnsemble`): stage 2 trains
+        ``ensemble`` networks with seeds ``seed, seed + 1, ...`` (each its own initial weights,
+        validation split and batch order) and averages their class probabilities; stage 3 adapts
+        each member. 1: one network.
     num_threads : int or None, default 1
         torch CPU threads (None: the caller's setting). One thread is the default: on a shared,
         loaded machine two threads were measured 20-60x slower per sample than one.
@@ -113,7 +121,12 @@ class DegreeTrainSettings:
     k_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     target_batchnorm: bool = True
     seed: int = 0
+    ensemble: int = 1
     num_threads: int | None = 1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.ensemble, int) or self.ensemble < 1:
+            raise ValueError(f"ensemble must be an integer >= 1 (members of a seed ensemble); got {self.ensemble!r}")
 
     def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of the network constructors."""
@@ -187,6 +200,16 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
     Returns the model (CPU, eval mode) and the history of :func:`fit_degree_model`.
     """
     st = settings or DegreeTrainSettings()
+    if st.ensemble > 1:
+        members, hists = [], []
+        for i in range(st.ensemble):
+            ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}"
+            m, h = train_degree(train, architecture=architecture, n_wheelsets=n_wheelsets,
+                                settings=replace(st, seed=st.seed + i, ensemble=1), checkpoint_dir=ck,
+                                progress=progress, device=device)
+            members.append(m)
+            hists.append(h)
+        return SeedEnsemble.from_models(members).eval(), ensemble_history(hists)
     nw = train.X.shape[1] if n_wheelsets is None else int(n_wheelsets)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(st.seed)
@@ -197,6 +220,25 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
         checkpoint_dir=checkpoint_dir,
         progress=progress, device=device, num_threads=st.num_threads)
+
+
+def ensemble_history(histories: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """History of a seed ensemble: the members' histories and their best epochs.
+
+    ``best_epoch`` and ``val_accuracy`` are lists (one entry per member; each member is judged
+    on its own validation split).
+    """
+    best = [h.get("best_epoch") for h in histories]
+    val = [h["val_acc"][b - 1] if b else None for h, b in zip(histories, best)]
+    return {"members": list(histories), "best_epoch": best, "val_accuracy": val}
+
+
+def best_epoch_and_val_accuracy(history: dict[str, Any]) -> tuple[Any, Any]:
+    """``(best_epoch, validation accuracy at it)`` of a stage-2 history; lists for an ensemble."""
+    if "members" in history:
+        return history["best_epoch"], history["val_accuracy"]
+    b = history.get("best_epoch")
+    return b, (history["val_acc"][b - 1] if b else None)
 
 
 def evaluate_degree(model: nn.Module, data: DegreeData, n_wheelsets: int | None = None,
@@ -223,6 +265,16 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
     k = TRANSFER_METHODS[method]
     if k is None:
         return source_model, {"method": "none"}
+    if isinstance(source_model, SeedEnsemble):
+        members, hists = [], []
+        for i, member in enumerate(source_model.members):
+            ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}"
+            m, h = transfer_degree(member, source, target_unlabelled, method,
+                                   replace(st, seed=st.seed + i, ensemble=1), checkpoint_dir=ck,
+                                   progress=progress, device=device, monitor=monitor)
+            members.append(m)
+            hists.append(h)
+        return SeedEnsemble.from_models(members).eval(), {"method": method, "members": hists}
     k1, k2, k3 = (a * b for a, b in zip(k, st.k_scale))
     nw = getattr(source_model, "n_wheelsets", source.X.shape[1])
     model, hist = fit_transfer(
@@ -475,8 +527,7 @@ def run_degree_experiments(
             m4, h4 = train_degree(train_of[v], settings=st)
             models4[defect, v] = m4
             met = evaluate_degree(m4, test_of[v])
-            met["best_epoch"] = h4["best_epoch"]
-            met["val_accuracy"] = h4["val_acc"][h4["best_epoch"] - 1] if h4["best_epoch"] else None
+            met["best_epoch"], met["val_accuracy"] = best_epoch_and_val_accuracy(h4)
             res["confusion"].setdefault(defect, {})[v] = met
             res["table11"].setdefault(defect, {}).setdefault(v, {})["4 wheelsets"] = met["accuracy"]
             res["table12"].setdefault(defect, {}).setdefault(v, {})[rate] = met["accuracy"]

@@ -150,11 +150,14 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
     def network(s: dict[str, Any]) -> str:
         head = f", positional head {s['head_positions']}" if int(s.get("head_positions") or 1) > 1 else ""
         best = s.get("select_on", "val_loss").replace("val_", "validation ")
+        k = int(s.get("ensemble") or 1)
+        seeds = (f"seeds {s.get('seed')}-{int(s.get('seed') or 0) + k - 1} (ensemble of {k}, mean probability)"
+                 if k > 1 else f"seed {s.get('seed')}")
         return (f"width {s.get('width')}, layers {s.get('layers')}, FC {s.get('fc_dims')}{head}; "
                 f"up to {s.get('epochs')} epochs, early stopping (patience {s.get('patience')}, best epoch by "
                 f"{best}) on a {s.get('val_fraction')} validation split of the training runs; transfer "
                 f"{s.get('transfer_epochs')} epochs, k = {s.get('k_scale')}, target BatchNorm "
-                f"{s.get('target_batchnorm')}; seed {s.get('seed')}")
+                f"{s.get('target_batchnorm')}; {seeds}")
 
     per_defect = setup.get("per_defect") or {}
     distinct = {json.dumps(v, sort_keys=True) for v in per_defect.values()}

@@ -515,36 +515,40 @@ def plot_training_history(history: dict[str, Any], path: str | Path, title: str 
     """PNG of a training history: losses (left) and accuracies (right) per epoch.
 
     Works for both :func:`fit_degree_model` (train/val loss and accuracy) and
-    :func:`fit_transfer` (total, CE and the three moment terms; target accuracy when monitored).
+    :func:`fit_transfer` (total, CE and the three moment terms; target accuracy when monitored),
+    and for a seed ensemble's history (``{"members": [history, ...]}``: each member's curves,
+    labelled ``m0``, ``m1``, ...).
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ep = history.get("epoch", [])
-    if not ep:
+    runs = [(f"m{i} ", h) for i, h in enumerate(history["members"])] if "members" in history else [("", history)]
+    if not any(h.get("epoch") for _, h in runs):
         raise ValueError("history has no epochs to plot")
     fig, (ax_l, ax_a) = plt.subplots(1, 2, figsize=(10, 3.8))
-    for key in ("train_loss", "val_loss", "total", "ce", "mmd", "coral", "mom"):
-        vals = history.get(key)
-        if vals and not all(v != v for v in vals):  # skip all-NaN series
-            ax_l.plot(ep, vals, label=key)
+    for tag, h in runs:
+        ep = h.get("epoch", [])
+        for key in ("train_loss", "val_loss", "total", "ce", "mmd", "coral", "mom"):
+            vals = h.get(key)
+            if vals and not all(v != v for v in vals):  # skip all-NaN series
+                ax_l.plot(ep, vals, label=tag + key)
+        for key in ("train_acc", "train_eval_acc", "val_acc", "target_acc"):
+            vals = h.get(key)
+            if vals and not all(v != v for v in vals):
+                ax_a.plot(ep[:len(vals)], vals, label=tag + key)
+        if h.get("best_epoch"):
+            ax_l.axvline(h["best_epoch"], color="k", ls=":", lw=1)
     ax_l.set_xlabel("epoch")
     ax_l.set_ylabel("loss")
     ax_l.set_yscale("log")
-    ax_l.legend()
-    for key in ("train_acc", "train_eval_acc", "val_acc", "target_acc"):
-        vals = history.get(key)
-        if vals and not all(v != v for v in vals):
-            ax_a.plot(ep[:len(vals)], vals, label=key)
+    ax_l.legend(fontsize="small")
     ax_a.set_xlabel("epoch")
     ax_a.set_ylabel("accuracy")
     ax_a.set_ylim(0, 1.02)
     if ax_a.lines:
-        ax_a.legend()
-    if "best_epoch" in history and history["best_epoch"]:
-        ax_l.axvline(history["best_epoch"], color="k", ls=":", lw=1)
+        ax_a.legend(fontsize="small")
     fig.suptitle(title)
     fig.tight_layout()
     out = Path(path)

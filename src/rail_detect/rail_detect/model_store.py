@@ -62,6 +62,7 @@ TORCH_ARCHITECTURES: dict[str, str] = {
     "PlainCNN1d": "rail_detect.sequence_baselines:PlainCNN1d",
     "PlainResNet1d": "rail_detect.sequence_baselines:PlainResNet1d",
     "RecurrentBaseline": "rail_detect.sequence_baselines:RecurrentBaseline",
+    "SeedEnsemble": "rail_detect.ensemble:SeedEnsemble",
 }
 
 

@@ -68,6 +68,9 @@ def _train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--feature-activation", default="sigmoid", choices=("sigmoid", "relu", "tanh"))
     p.add_argument("--transfer-epochs", type=int, default=15, help="stage 3 epochs (default 15)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--ensemble", type=int, default=1,
+                   help="stage 2: train a seed ensemble of this many networks (seeds SEED, SEED+1, ...) and "
+                        "average their probabilities (default 1: one network); stage 3 adapts each member")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
     p.add_argument("--workers", type=int, default=1, help="processes building the inputs (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -113,7 +116,7 @@ def _settings(args: argparse.Namespace, **extra: Any) -> Any:
                                num_threads=args.threads, batch_size=args.batch_size, lr=args.lr,
                                transfer_lr=args.lr / 4, dropout=args.dropout,
                                feature_activation=args.feature_activation, head_positions=args.head_positions,
-                               select_on=args.select_on,
+                               select_on=args.select_on, ensemble=args.ensemble,
                                transfer_epochs=args.transfer_epochs, **extra)
 
 
@@ -140,7 +143,9 @@ def _gains(span: Any, data_dir: str, vehicles: list[str], workers: int, progress
 def cmd_stage2(args: argparse.Namespace) -> int | str:
     """Train, evaluate on the held-out speeds, save model + metadata + curve."""
     from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split
-    from rail_detect.degree_pipeline import evaluate_degree, stage2_metadata, train_degree
+    import numpy as np
+    from rail_detect.degree_pipeline import (best_epoch_and_val_accuracy, evaluate_degree, stage2_metadata,
+                                             train_degree)
     from rail_detect.degree_training import plot_training_history
     from rail_detect.model_store import save_torch_model
 
@@ -158,7 +163,10 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
         tr, te = held_out_split(data, args.test_speeds)
     except (ValueError, FileNotFoundError) as exc:
         return f"railmon train stage2: {exc}"
-    st = _settings(args)
+    try:
+        st = _settings(args)
+    except ValueError as exc:
+        return f"railmon train stage2: {exc}"
     out = Path(args.out)
     ckpt = Path(args.checkpoint_dir) if args.checkpoint_dir else out.with_name(out.name + ".ckpt")
     train, test = data.subset(tr), data.subset(te)
@@ -166,14 +174,16 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
           f"(speeds {args.test_speeds} km/h), input {data.input_shape} at {data.fs_hz:g} Hz")
     model, hist = train_degree(train, settings=st, checkpoint_dir=ckpt, progress=not args.no_progress)
     met = evaluate_degree(model, test)
-    val_acc = hist["val_acc"][hist["best_epoch"] - 1] if hist["best_epoch"] else float("nan")
+    best, val = best_epoch_and_val_accuracy(hist)
+    vals = [v for v in (val if isinstance(val, list) else [val]) if v is not None]
+    val_acc = float(np.mean(vals)) if vals else float("nan")  # an ensemble: mean over its members
     metrics = {"test_accuracy": met["accuracy"], "macro_precision": met["macro_precision"],
-               "macro_recall": met["macro_recall"], "val_accuracy": val_acc, "best_epoch": hist["best_epoch"],
+               "macro_recall": met["macro_recall"], "val_accuracy": val_acc, "best_epoch": best,
                "test_speeds_kmh": list(args.test_speeds), "n_train": len(train), "n_test": len(test)}
     save_torch_model(out, model, stage2_metadata(model, train, vehicle, metrics, st))
     plot_training_history(hist, out.with_name(out.name + ".history.png"), f"stage 2 {args.defect} {vehicle}")
     print(f"wrote {out}: held-out accuracy {100 * met['accuracy']:.2f}% (validation {100 * val_acc:.2f}%, "
-          f"best epoch {hist['best_epoch']})")
+          f"best epoch {best})")
     return 0
 
 
@@ -209,7 +219,10 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
         t_tr, t_te = held_out_split(tgt, args.test_speeds)
     except (ValueError, FileNotFoundError, ModelFileError, KeyError) as exc:
         return f"railmon train stage3: {exc}"
-    st = _settings(args, k_scale=tuple(args.k), target_batchnorm=not args.no_target_batchnorm)
+    try:
+        st = _settings(args, k_scale=tuple(args.k), target_batchnorm=not args.no_target_batchnorm)
+    except ValueError as exc:
+        return f"railmon train stage3: {exc}"
     out = Path(args.out)
     ckpt = Path(args.checkpoint_dir) if args.checkpoint_dir else out.with_name(out.name + ".ckpt")
     target_test = tgt.subset(t_te)
