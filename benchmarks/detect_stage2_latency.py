@@ -14,7 +14,8 @@ Prints the median and 90th percentile in ms, the ratio to the proposed network a
 
 ``--shipped`` also times ``DegreeEstimator.estimate`` end to end with the shipped models (cutting
 the span from 0.1 s AccelerationBlocks of a simulated 10 kHz CRH3 run, wavelength estimate and
-gain normalisation of the corrugation model included), one defect type per row.
+gain normalisation of the corrugation model included), one defect type per row, with the
+number of networks in the model (a seed ensemble runs each member).
 
 Run: ``.venv/bin/python benchmarks/detect_stage2_latency.py [--length 2048] [--repeats 50]``
 """
@@ -28,6 +29,7 @@ import numpy as np
 import torch
 
 from rail_detect.degree_input import build_degree_input
+from rail_detect.ensemble import ensemble_members
 from rail_detect.resnet1d import MultiWheelsetResNet1d, count_layers
 from rail_detect.sequence_baselines import make_baseline
 
@@ -131,8 +133,9 @@ def _shipped(repeats: int) -> None:
                                     twin.wheelset_offsets_m, start - before, span)
         med, p90 = _time(lambda: est.estimate(defect, start, blocks, ref, reference_speed_mps=twin.speed_mps),
                          max(5, repeats // 5))
-        print(f"  {defect:20s} {m.path.name:32s} median {med:7.2f} ms, p90 {p90:7.2f} ms, "
-              f"/goal {med / GOAL_MS:5.2f}")
+        k = len(ensemble_members(m.model))
+        print(f"  {defect:20s} {m.path.name:32s} {k} network{'s' if k > 1 else ' '} median {med:7.2f} ms, "
+              f"p90 {p90:7.2f} ms, /goal {med / GOAL_MS:5.2f}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,60 @@
+"""`railmon train stage2` / `stage3` on a generated two-vehicle dataset: model files, ensembles, errors."""
+from __future__ import annotations
+
+import pytest
+
+from rail_bringup.cli import main as railmon  # the `railmon` entry point, in process
+from rail_detect.ensemble import SeedEnsemble
+from rail_detect.model_store import load_torch_model
+from rail_sim.dataset.factory import generate
+from rail_sim.dataset.sweep import SweepConfig
+
+PAIR = {
+    "name": "cli_pair", "seed": 5, "vehicles": ["CRH3", "CRH2"], "psds": ["chinese_hsr"],
+    "speeds_kmh": [250, 300, 350], "seeds_per_speed": 1, "sampling_hz": 2500,
+    "track": {"length_m": 32, "defect_start_m": 4}, "healthy_twins": True,
+    "defects": {"ca_mortar_disengagement": {"length_m": [1.3, 3.25]}},
+}
+SPAN = ["--span-length", "8", "--samples", "256"]  # stage 3 takes the span from the source model
+COMMON = ["--test-speeds", "300", "--width", "4", "--epochs", "2", "--patience", "2", "--batch-size", "4",
+          "--transfer-epochs", "1", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def pair_dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli_pair") / "data"
+    generate(SweepConfig.from_mapping(PAIR), out, workers=1, progress=False, shard_size=8)
+    return out
+
+
+def test_train_stage2_writes_a_seed_ensemble_and_stage3_adapts_it_to_the_other_vehicle(pair_dataset, tmp_path,
+                                                                                      capsys):
+    m2 = tmp_path / "stage2_ca_void_CRH3.pt"
+    rc = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
+                       "--out", str(m2), "--ensemble", "2", *SPAN, *COMMON])
+    assert rc == 0, rc
+    model, meta = load_torch_model(m2, expected_kind="stage2_degree/ca_void", expected_input_shape=[4, 5, 256])
+    assert isinstance(model, SeedEnsemble) and len(model.members) == 2
+    assert meta.vehicle_type == "CRH3" and meta.extra["settings"]["ensemble"] == 2
+    assert len(meta.metrics["best_epoch"]) == 2 and 0.0 <= meta.metrics["test_accuracy"] <= 1.0
+    assert (tmp_path / "stage2_ca_void_CRH3.pt.ckpt" / "member1" / "best.pt").is_file()
+    assert (tmp_path / "stage2_ca_void_CRH3.pt.history.png").is_file()
+    assert "held-out accuracy" in capsys.readouterr().out
+
+    m3 = tmp_path / "stage3_ca_void_CRH3_to_CRH2.pt"
+    rc = railmon.main(["train", "stage3", "--source-model", str(m2), "--target-data", str(pair_dataset),
+                       "--out", str(m3), *COMMON])
+    assert rc == 0, rc
+    adapted, meta3 = load_torch_model(m3, expected_kind="stage3_degree/ca_void")
+    assert isinstance(adapted, SeedEnsemble) and len(adapted.members) == 2
+    assert meta3.vehicle_type == "CRH2" and meta3.extra["source_vehicle_type"] == "CRH3"
+
+
+def test_train_stage2_names_a_bad_ensemble_size_and_a_missing_dataset(pair_dataset, tmp_path):
+    out = tmp_path / "m.pt"
+    msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--out", str(out),
+                        "--ensemble", "0", *SPAN, *COMMON])
+    assert isinstance(msg, str) and "ensemble must be an integer >= 1" in msg and not out.exists()
+    msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(tmp_path / "nowhere"),
+                        "--out", str(out), *SPAN, *COMMON])
+    assert isinstance(msg, str) and msg.startswith("railmon train stage2:")
