@@ -9,8 +9,8 @@ import torch
 
 from rail_detect.degree_data import DegreeData, DegreeSpanConfig, build_degree_data, held_out_split
 from rail_detect.degree_pipeline import (DegreeTrainSettings, build_model, classification_metrics,
-                                         evaluate_degree, stage2_metadata, stage3_metadata, train_degree,
-                                         transfer_degree)
+                                         evaluate_degree, merge_results, stage2_metadata, stage3_metadata,
+                                         train_degree, transfer_degree)
 from rail_detect.degree_report import PAPER, write_degree_report
 from rail_detect.model_store import ModelFileError, load_torch_model, read_metadata, save_torch_model
 
@@ -88,6 +88,26 @@ def test_report_puts_our_tables_beside_the_papers_and_draws_confusion_matrices(t
     assert (tmp_path / "confusion_ca_void_CRH3.png").stat().st_size > 1000
     assert json.loads((tmp_path / "degree_results.json").read_text())["table13"]["ca_void"]["cnn"] == 0.3
 
+
+
+def test_a_report_of_some_tables_leaves_the_others_out_and_names_the_ensemble_members(tmp_path):
+    met = classification_metrics([0, 1, 2, 3], [0, 1, 2, 2], 20)
+    met["member_accuracy"] = [0.5, 0.75]
+    res = {"setup": {"vehicles": ["CRH3", "CRH2"], "test_speeds_kmh": [275.0], "dataset": "d", "tables": ["14"],
+                     "settings": {"seed": 0, "ensemble": 2}},
+           "table11": {"ca_void": {"CRH3": {"4 wheelsets": 0.75}}},
+           "table12": {"ca_void": {"CRH3": {"10000": 0.75}}},
+           "table13": {"ca_void": {"proposed": 0.75}},
+           "table14": {"ca_void": {"CRH3->CRH2": {"none": 0.2, "mfmm": 0.8}}},
+           "confusion": {"ca_void": {"CRH3": met}}}
+    text = write_degree_report(res, tmp_path).read_text()
+    assert "| CA mortar disengagement (length) | 4 wheelsets / proposed | 75.00% (99.58%) | - (99.67%) |" in text
+    assert "Feature vector / SVM" not in text and "1 wheelset / proposed" not in text
+    assert "## Table 12" not in text and "## Table 13" not in text and "## Table 14" in text
+    assert "members alone reach: CA mortar disengagement (length) CRH3: 50.00, 75.00 %" in text
+    assert "seeds 0-1 (ensemble of 2, mean probability)" in text
+    merged = merge_results(res, {"setup": {"tables": ["11", "12"]}})
+    assert merged["setup"]["tables"] == ["11", "12", "14"]
 
 
 def test_results_run_apart_merge_cell_by_cell_and_the_report_names_each_defects_setup(tmp_path):

@@ -437,7 +437,10 @@ def merge_results(*results: dict[str, Any]) -> dict[str, Any]:
         counts = {**out["setup"].get("counts", {}), **setup.get("counts", {})}
         wall = out["setup"].get("wall_s", 0.0) + setup.get("wall_s", 0.0)
         per_defect.update(_per_defect_setup(r))
+        tables = sorted(set(out["setup"].get("tables", [])) | set(setup.get("tables", [])))
         out["setup"].update(setup)
+        if tables:
+            out["setup"]["tables"] = tables
         out["setup"].update(counts=counts, wall_s=wall, per_defect=per_defect)
     return out
 
@@ -496,6 +499,7 @@ def run_degree_experiments(
                                                         "settings": st.to_dict()} for d in defects},
                                      "test_speeds_kmh": [float(s) for s in test_speeds_kmh],
                                      "table13_vehicle": t13_vehicle, "span": base_span.to_dict(),
+                                     "tables": sorted(tables),
                                      "settings": st.to_dict(), "counts": {}}}
     t_start = time.perf_counter()
     out = Path(models_out) if models_out is not None else None
@@ -528,6 +532,8 @@ def run_degree_experiments(
             models4[defect, v] = m4
             met = evaluate_degree(m4, test_of[v])
             met["best_epoch"], met["val_accuracy"] = best_epoch_and_val_accuracy(h4)
+            if isinstance(m4, SeedEnsemble):  # what each member alone gets: the spread the ensemble averages
+                met["member_accuracy"] = [evaluate_degree(m, test_of[v])["accuracy"] for m in m4.members]
             res["confusion"].setdefault(defect, {})[v] = met
             res["table11"].setdefault(defect, {}).setdefault(v, {})["4 wheelsets"] = met["accuracy"]
             res["table12"].setdefault(defect, {}).setdefault(v, {})[rate] = met["accuracy"]

@@ -184,24 +184,39 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
     lines += ["## Table 11: degree accuracy by input", "",
               "| Defect | Input / model | " + " | ".join(vehicles) + " |",
               "|---|---|" + "---|" * len(vehicles)]
+    members: list[str] = []
     for d in defects:
         for key, name in (("svm", "Feature vector / SVM"), ("1 wheelset", "1 wheelset / proposed"),
                           ("4 wheelsets", "4 wheelsets / proposed")):
+            ours = [_get(results, "table11", d, v, key) for v in vehicles]
+            if all(o is None for o in ours):  # a row this run did not compute
+                continue
             lines.append(f"| {DEFECT_TITLES[d]} | {name} | " + " | ".join(
-                cell(_get(results, "table11", d, v, key), _get(PAPER, "table11", d, v, key)) for v in vehicles) + " |")
-    lines += ["", "## Table 12: sampling rate", "",
-              "| Defect | Rate | " + " | ".join(vehicles) + " |", "|---|---|" + "---|" * len(vehicles)]
-    for d in defects:
-        for fs in ("10000", "5000", "2500"):
-            lines.append(f"| {DEFECT_TITLES[d]} | {float(fs) / 1000:g} kHz | " + " | ".join(
-                cell(_rate_key(_get(results, "table12", d, v), fs), _get(PAPER, "table12", d, v, fs))
-                for v in vehicles) + " |")
-    t13v = setup.get("table13_vehicle", vehicles[0])
-    lines += ["", f"## Table 13: recognition models (ours on {t13v})", "",
-              "| Defect | " + " | ".join(_ARCH_NAMES.values()) + " |", "|---|" + "---|" * len(_ARCH_NAMES)]
-    for d in defects:
-        lines.append(f"| {DEFECT_TITLES[d]} | " + " | ".join(
-            cell(_get(results, "table13", d, a), _get(PAPER, "table13", d, a)) for a in _ARCH_NAMES) + " |")
+                cell(o, _get(PAPER, "table11", d, v, key)) for o, v in zip(ours, vehicles)) + " |")
+        for v in vehicles:
+            acc = _get(results, "confusion", d, v, "member_accuracy")
+            if acc:
+                members.append(f"{DEFECT_TITLES[d]} {v}: " + ", ".join(f"{100 * a:.2f}" for a in acc) + " %")
+    if members:
+        lines += ["", "The 4-wheelset models are seed ensembles; their members alone reach: "
+                  + "; ".join(members) + "."]
+    # a run restricted to some tables (setup "tables") leaves the others out instead of showing dashes
+    run_tables = set(setup.get("tables") or ("11", "12", "13", "14"))
+    if "12" in run_tables:
+        lines += ["", "## Table 12: sampling rate", "",
+                  "| Defect | Rate | " + " | ".join(vehicles) + " |", "|---|---|" + "---|" * len(vehicles)]
+        for d in defects:
+            for fs in ("10000", "5000", "2500"):
+                lines.append(f"| {DEFECT_TITLES[d]} | {float(fs) / 1000:g} kHz | " + " | ".join(
+                    cell(_rate_key(_get(results, "table12", d, v), fs), _get(PAPER, "table12", d, v, fs))
+                    for v in vehicles) + " |")
+    if "13" in run_tables:
+        t13v = setup.get("table13_vehicle", vehicles[0])
+        lines += ["", f"## Table 13: recognition models (ours on {t13v})", "",
+                  "| Defect | " + " | ".join(_ARCH_NAMES.values()) + " |", "|---|" + "---|" * len(_ARCH_NAMES)]
+        for d in defects:
+            lines.append(f"| {DEFECT_TITLES[d]} | " + " | ".join(
+                cell(_get(results, "table13", d, a), _get(PAPER, "table13", d, a)) for a in _ARCH_NAMES) + " |")
     dirs = [f"{vehicles[0]}->{vehicles[1]}", f"{vehicles[1]}->{vehicles[0]}"] if len(vehicles) > 1 else []
     lines += ["", "## Table 14: transfer to the other vehicle (no target labels)", "",
               "| Defect | Method | " + " | ".join(dirs) + " |", "|---|---|" + "---|" * len(dirs)]
