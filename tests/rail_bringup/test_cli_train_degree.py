@@ -58,3 +58,26 @@ def test_train_stage2_names_a_bad_ensemble_size_and_a_missing_dataset(pair_datas
     msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(tmp_path / "nowhere"),
                         "--out", str(out), *SPAN, *COMMON])
     assert isinstance(msg, str) and msg.startswith("railmon train stage2:")
+
+
+def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its_models(pair_dataset, tmp_path):
+    import json
+
+    settings = {"span": {"span_length_m": 8.0, "samples": 256},
+                "settings": {"width": 4, "fc_dims": [16, 8], "epochs": 2, "patience": 2, "batch_size": 4,
+                             "transfer_epochs": 1, "ensemble": 2}}
+    out, models = tmp_path / "degree", tmp_path / "models"
+    rc = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-data", str(pair_dataset),
+                       "--degree-defects", "ca_void", "--degree-tables", "14", "--degree-test-speeds", "300",
+                       "--degree-settings", json.dumps(settings), "--degree-models-out", str(models),
+                       "--no-progress"])
+    assert rc == 0, rc
+    res = json.loads((out / "degree_results.json").read_text())
+    assert res["setup"]["tables"] == ["14"]
+    assert len(res["confusion"]["ca_void"]["CRH2"]["member_accuracy"]) == 2
+    assert set(res["table14"]["ca_void"]["CRH3->CRH2"]) == {"none", "mmd", "coral", "mom", "mfmm", "adabn_only"}
+    text = (out / "degree_report.md").read_text()
+    assert "## Table 14" in text and "## Table 13" not in text and "members alone reach" in text
+    for name in ("stage2_ca_void_CRH3.pt", "stage2_ca_void_CRH2.pt", "stage3_ca_void_CRH3_to_CRH2.pt"):
+        model, _ = load_torch_model(models / name)
+        assert isinstance(model, SeedEnsemble) and len(model.members) == 2
