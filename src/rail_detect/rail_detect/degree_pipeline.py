@@ -201,14 +201,9 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
     """
     st = settings or DegreeTrainSettings()
     if st.ensemble > 1:
-        members, hists = [], []
-        for i in range(st.ensemble):
-            ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}"
-            m, h = train_degree(train, architecture=architecture, n_wheelsets=n_wheelsets,
-                                settings=replace(st, seed=st.seed + i, ensemble=1), checkpoint_dir=ck,
-                                progress=progress, device=device)
-            members.append(m)
-            hists.append(h)
+        members, hists = _per_member(st, st.ensemble, checkpoint_dir, lambda i, st_i, ck: train_degree(
+            train, architecture=architecture, n_wheelsets=n_wheelsets, settings=st_i, checkpoint_dir=ck,
+            progress=progress, device=device))
         return SeedEnsemble.from_models(members).eval(), ensemble_history(hists)
     nw = train.X.shape[1] if n_wheelsets is None else int(n_wheelsets)
     with torch.random.fork_rng(devices=[]):
@@ -220,6 +215,21 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
         checkpoint_dir=checkpoint_dir,
         progress=progress, device=device, num_threads=st.num_threads)
+
+
+def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | None,
+                fit: Any) -> tuple[list[nn.Module], list[dict[str, Any]]]:
+    """Run ``fit(i, settings of member i, its checkpoint dir)`` for the ``k`` members of an ensemble.
+
+    Member ``i`` gets seed ``st.seed + i`` (one network each) and ``checkpoint_dir/member<i>``.
+    """
+    members, hists = [], []
+    for i in range(k):
+        ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}"
+        m, h = fit(i, replace(st, seed=st.seed + i, ensemble=1), ck)
+        members.append(m)
+        hists.append(h)
+    return members, hists
 
 
 def ensemble_history(histories: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -266,14 +276,9 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
     if k is None:
         return source_model, {"method": "none"}
     if isinstance(source_model, SeedEnsemble):
-        members, hists = [], []
-        for i, member in enumerate(source_model.members):
-            ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}"
-            m, h = transfer_degree(member, source, target_unlabelled, method,
-                                   replace(st, seed=st.seed + i, ensemble=1), checkpoint_dir=ck,
-                                   progress=progress, device=device, monitor=monitor)
-            members.append(m)
-            hists.append(h)
+        members, hists = _per_member(st, len(source_model.members), checkpoint_dir, lambda i, st_i, ck: transfer_degree(
+            source_model.members[i], source, target_unlabelled, method, st_i, checkpoint_dir=ck, progress=progress,
+            device=device, monitor=monitor))
         return SeedEnsemble.from_models(members).eval(), {"method": method, "members": hists}
     k1, k2, k3 = (a * b for a, b in zip(k, st.k_scale))
     nw = getattr(source_model, "n_wheelsets", source.X.shape[1])

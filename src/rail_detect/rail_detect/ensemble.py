@@ -15,7 +15,6 @@ other architecture (its ``config`` names the member architecture and the member 
 
 from __future__ import annotations
 
-import importlib
 import math
 from typing import Any, Sequence
 
@@ -26,14 +25,12 @@ __all__ = ["SeedEnsemble", "ensemble_members"]
 
 
 def _member_class(name: str) -> Any:
-    # model_store's allow-list, imported here to keep model_store free of torch at import time
-    from .model_store import TORCH_ARCHITECTURES, ModelFileError
+    # model_store's allow-list (imported here: model_store imports this module lazily by name)
+    from .model_store import ModelFileError, _architecture_class
 
-    if name not in TORCH_ARCHITECTURES or name == "SeedEnsemble":
-        allowed = sorted(n for n in TORCH_ARCHITECTURES if n != "SeedEnsemble")
-        raise ModelFileError(f"ensemble member architecture {name!r} is not one of {allowed}")
-    mod, attr = TORCH_ARCHITECTURES[name].split(":")
-    return getattr(importlib.import_module(mod), attr)
+    if name == "SeedEnsemble":
+        raise ModelFileError("ensemble member architecture 'SeedEnsemble' is not one of the single networks")
+    return _architecture_class(name)
 
 
 class SeedEnsemble(nn.Module):
