@@ -69,6 +69,9 @@ def test_demo_reports_match_the_ground_truth(demo):
     assert tuple(map(int, m.groups())) == (3, 0, 0, 0), out
     assert f'bag: {bag}' in out and bag.exists()
     assert ('fastener_looseness', 'K123+500.0 .. K123+505.0') in _rows(proc.stdout)
+    # --rate 0 is an offline run: the features node holds every block, whatever the load
+    assert 'the features node queues up to' in out
+    assert 'blocks dropped' not in out, out
 
 
 def test_replaying_the_bag_reproduces_the_reports(demo):

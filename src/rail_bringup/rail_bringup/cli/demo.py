@@ -8,6 +8,12 @@ fea2 (fastener looseness, CA voids) needs a normal-condition reference of the sa
 ``--reference-bag`` names one, the demo first simulates the scenario's healthy twin
 (:func:`rail_features.reference.healthy_twin`: same track and irregularity, no defects, its own
 noise draw) into ``<bag>_reference``, a bag the features node reads as ``reference_bag``.
+
+At ``--rate 0`` (as fast as possible: an offline run, like playing a bag) the simulator can
+outrun the features node; the demo then gives the features node a queue for every block of the
+run, so nothing is dropped and the reports do not depend on the machine's load. At a real-time
+rate the on-board queue of the parameter file stays (a node that falls behind drops blocks and
+says so). Either way the demo ends with every warning the nodes reported on ``/diagnostics``.
 """
 from __future__ import annotations
 
@@ -72,6 +78,43 @@ HEADER = (f'{"defect":<24} {"mileage":<28} {"start_m":>11} {"end_m":>11}  {"degr
           f'lvl  conf   stage')
 
 
+def run_blocks(scenario: Any, chunk_s: float) -> int:
+    """AxleBoxAcceleration blocks the simulator publishes for ``scenario`` in blocks of ``chunk_s`` s."""
+    if not chunk_s > 0:
+        raise ValueError(f"simulator parameter 'chunk_s' must be > 0 s; got {chunk_s!r}")
+    duration_s = scenario.length_m / (scenario.speed_kmh / 3.6)
+    return int(math.ceil(duration_s / chunk_s))
+
+
+def _simulator_chunk_s(params: Path) -> float:
+    """``simulator.chunk_s`` of a parameter file (the node's default 0.1 s when absent)."""
+    doc = yaml.safe_load(params.read_text()) or {}
+    return float((doc.get('simulator') or {}).get('ros__parameters', {}).get('chunk_s', 0.1))
+
+
+def wait_for_consumers(node: Any, spin: Any, graph: Any, timeout_s: float) -> int | None:
+    """Wait until the detector (its DefectReport publisher) and the features node (its
+    TrackFeatures publisher and AxleBoxAcceleration subscription) are up; spins ``node`` meanwhile.
+
+    Returns the number of AxleBoxAcceleration subscribers then (recorder, features, and the
+    detector when it buffers blocks for degree models), or None on timeout or when a node exited.
+    """
+    from rail_msgs_py import topics
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if graph.exited():
+            return None
+        if (node.count_publishers(topics.DEFECTS) >= 1
+                and node.count_publishers(topics.TRACK_FEATURES) >= 1
+                and node.count_subscribers(topics.TRACK_FEATURES) >= 1
+                and node.count_subscribers(topics.ACCELERATION) >= 2):
+            spin(1.0)  # the recorder subscribes to each topic it discovers
+            return max(2, node.count_subscribers(topics.ACCELERATION))
+        spin(0.2)
+    return None
+
+
 def write_reference_bag(scenario: Any, path: Path, chunk_s: float = 0.1) -> int:
     """Simulate the healthy twin of ``scenario`` into an MCAP bag of AxleBoxAcceleration.
 
@@ -116,6 +159,14 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         scen = load_scenario(scenario)
     except ScenarioError as exc:
         return f'railmon demo: {exc}'
+    queue_size = None
+    if args.rate == 0:
+        try:
+            queue_size = max(50, run_blocks(scen, _simulator_chunk_s(params)) + 10)
+        except (ValueError, TypeError, AttributeError, yaml.YAMLError) as exc:
+            return f'railmon demo: parameter file {params}: {exc}'
+    elif args.rate < 0:
+        return f'railmon demo: --rate must be >= 0 (0 = as fast as possible); got {args.rate:g}'
     bag = args.record or Path('bags') / f'demo_{datetime.now():%Y_%m_%d-%H_%M_%S}'
     if bag.exists():
         return f"railmon demo: output folder '{bag}' already exists"
@@ -136,6 +187,8 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from diagnostic_msgs.msg import DiagnosticArray
+
     from rail_detect.scoring import score_reports
     from rail_msgs.msg import DefectReport, GroundTruth
     from rail_msgs_py import qos, topics
@@ -145,6 +198,9 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     print(f'railmon demo: scenario {scen.name} ({scenario}), {scen.vehicle} at '
           f'{scen.speed_kmh:g} km/h over {scen.length_m:g} m from '
           f'{format_mileage(scen.start_mileage_m)}')
+    if queue_size is not None:
+        print(f'railmon demo: --rate 0: the features node queues up to {queue_size} blocks (the '
+              'whole run), so none is dropped')
     rclpy.init()
     node = rclpy.create_node('railmon_demo')
     reports: dict[str, Any] = {}
@@ -160,6 +216,16 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         reports[key] = d
 
     node.create_subscription(DefectReport, topics.DEFECTS, on_report, qos.LATCHED.to_rclpy())
+    warnings: dict[str, tuple[int, str]] = {}  # status name -> latest non-OK (level, message)
+
+    def on_diagnostics(msg: Any) -> None:
+        for st in msg.status:
+            level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
+            if level != 0:
+                warnings[st.name] = (level, st.message)
+
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics,
+                             qos.DIAGNOSTICS.to_rclpy())
     node.create_subscription(GroundTruth, topics.GROUND_TRUTH,
                              lambda m: truth.append(ground_truth_from_msg(m)),
                              qos.GROUND_TRUTH.to_rclpy())
@@ -181,37 +247,47 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         # every node), so the demo's own values go into a second, later parameter file.
         log_dir.mkdir(parents=True, exist_ok=True)
         overrides = log_dir / 'demo_parameters.yaml'
+        features = {'reference_bag': str(Path(reference).resolve())}
+        if queue_size is not None:
+            features['queue_size'] = queue_size
         overrides.write_text(yaml.safe_dump({
-            'features': {'ros__parameters': {'reference_bag': str(Path(reference).resolve())}},
-            'detector': {'ros__parameters': {'reference_bag': str(Path(reference).resolve())}},
-            'simulator': {'ros__parameters': {
-                'scenario': str(scenario.resolve()), 'rate': float(args.rate),
-                # the recorder and the features node (which first reads its reference bag)
-                # must hear the first block
-                'wait_for_subscribers': 2, 'wait_timeout_s': 120.0}}}))
+            'features': {'ros__parameters': features},
+            'detector': {'ros__parameters': {'reference_bag': str(Path(reference).resolve())}}}))
         common = (params, overrides)
         graph.start(NodeSpec('rail_detect', 'detector', 'detector', common))
         graph.start(NodeSpec('rail_features', 'features', 'features', common))
-        spin(2.0)  # let the recorder and the consumers discover each other
-        print(HEADER)
-        graph.start(NodeSpec('rail_sim', 'simulator', 'simulator', common))
-        deadline = time.monotonic() + args.timeout
-        while graph.wait_for('simulator', timeout=0) is None:
-            spin(0.2)
-            dead = {n: c for n, c in graph.exited().items() if n != 'simulator'}
-            if dead:
-                rc = 1
-                print(f'railmon demo: node(s) exited early: {dead}; logs in {log_dir}')
-                break
-            if time.monotonic() > deadline:
-                rc = 1
-                print(f'railmon demo: timed out after {args.timeout:g} s')
-                break
-        sim_rc = graph.exited().get('simulator')
-        if sim_rc not in (None, 0):
+        # The detector loads its models and the features node its reference first (seconds, more
+        # on a loaded machine): the train starts when both are up, so neither misses a block.
+        accel_listeners = wait_for_consumers(node, spin, graph, args.timeout)
+        if accel_listeners is None:
             rc = 1
-            print(f'railmon demo: simulator failed with exit code {sim_rc}; '
-                  f'see {log_dir / "simulator.log"}')
+            print(f'railmon demo: the features and detector nodes did not come up in '
+                  f'{args.timeout:g} s (or exited: {graph.exited()}); logs in {log_dir}')
+        else:
+            sim_params = log_dir / 'demo_simulator.yaml'
+            sim_params.write_text(yaml.safe_dump({'simulator': {'ros__parameters': {
+                'scenario': str(scenario.resolve()), 'rate': float(args.rate),
+                # the first block goes out when every consumer seen here has discovered it
+                'wait_for_subscribers': accel_listeners, 'wait_timeout_s': 120.0}}}))
+            print(HEADER)
+            graph.start(NodeSpec('rail_sim', 'simulator', 'simulator', (params, sim_params)))
+            deadline = time.monotonic() + args.timeout
+            while graph.wait_for('simulator', timeout=0) is None:
+                spin(0.2)
+                dead = {n: c for n, c in graph.exited().items() if n != 'simulator'}
+                if dead:
+                    rc = 1
+                    print(f'railmon demo: node(s) exited early: {dead}; logs in {log_dir}')
+                    break
+                if time.monotonic() > deadline:
+                    rc = 1
+                    print(f'railmon demo: timed out after {args.timeout:g} s')
+                    break
+            sim_rc = graph.exited().get('simulator')
+            if sim_rc not in (None, 0):
+                rc = 1
+                print(f'railmon demo: simulator failed with exit code {sim_rc}; '
+                      f'see {log_dir / "simulator.log"}')
         # let the features and the detector finish the last windows
         last = [len(reports)]
 
@@ -227,6 +303,9 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     rclpy.try_shutdown()
 
     print()
+    for name, (level, message) in sorted(warnings.items()):
+        word = {1: 'WARN', 2: 'ERROR', 3: 'STALE'}.get(level, str(level))
+        print(f'diagnostics {word}: {name}: {message}')
     if not reports:
         print('no defect reports')
     else:  # the latest version of each report: spans grow and levels change by updates
