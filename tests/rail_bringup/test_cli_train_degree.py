@@ -43,7 +43,7 @@ def test_train_stage2_writes_a_seed_ensemble_and_stage3_adapts_it_to_the_other_v
 
     m3 = tmp_path / "stage3_ca_void_CRH3_to_CRH2.pt"
     rc = railmon.main(["train", "stage3", "--source-model", str(m2), "--target-data", str(pair_dataset),
-                       "--out", str(m3), *COMMON])
+                       "--out", str(m3), "--jobs", "2", *COMMON])  # members adapted side by side
     assert rc == 0, rc
     adapted, meta3 = load_torch_model(m3, expected_kind="stage3_degree/ca_void")
     assert isinstance(adapted, SeedEnsemble) and len(adapted.members) == 2
@@ -70,7 +70,7 @@ def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its
     rc = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-data", str(pair_dataset),
                        "--degree-defects", "ca_void", "--degree-tables", "14", "--degree-test-speeds", "300",
                        "--degree-settings", json.dumps(settings), "--degree-models-out", str(models),
-                       "--no-progress"])
+                       "--degree-jobs", "2", "--no-progress"])
     assert rc == 0, rc
     res = json.loads((out / "degree_results.json").read_text())
     assert res["setup"]["tables"] == ["14"]

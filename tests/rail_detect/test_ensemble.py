@@ -102,3 +102,26 @@ def test_an_ensemble_is_its_seeds_trained_apart_and_transfer_adapts_each_member(
             np.testing.assert_array_equal(a(xt).numpy(), alone(xt).numpy())
     with torch.no_grad():  # the source ensemble is left as it was
         np.testing.assert_array_equal(ens(x).numpy(), before)
+
+
+def test_members_trained_in_worker_processes_are_the_members_trained_in_one(tmp_path):
+    src, tgt = _data(18, "CRH3"), _data(18, "CRH2", shift=0.5)
+    st = replace(SMALL, seed=3, ensemble=2)
+    one, h1 = train_degree(src, settings=st)
+    two, h2 = train_degree(src, settings=replace(st, jobs=2), checkpoint_dir=tmp_path / "ck")
+    x, xt = torch.as_tensor(src.X), torch.as_tensor(tgt.X)
+    with torch.no_grad():
+        np.testing.assert_array_equal(one(x).numpy(), two(x).numpy())
+    assert h1["best_epoch"] == h2["best_epoch"]
+    assert (tmp_path / "ck" / "member1" / "best.pt").is_file()  # written by a worker
+    a1, _ = transfer_degree(one, src, tgt, "mfmm", st)
+    a2, _ = transfer_degree(two, src, tgt, "mfmm", replace(st, jobs=2))
+    with torch.no_grad():
+        np.testing.assert_array_equal(a1(xt).numpy(), a2(xt).numpy())
+    # the process count is not a property of the model: settings metadata leave it out
+    assert "jobs" not in replace(st, jobs=2).to_dict()
+
+
+def test_jobs_must_be_a_positive_integer():
+    with pytest.raises(ValueError, match="jobs must be an integer >= 1"):
+        DegreeTrainSettings(jobs=0)

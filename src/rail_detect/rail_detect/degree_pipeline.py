@@ -101,6 +101,10 @@ class DegreeTrainSettings:
     num_threads : int or None, default 1
         torch CPU threads (None: the caller's setting). One thread is the default: on a shared,
         loaded machine two threads were measured 20-60x slower per sample than one.
+    jobs : int, default 1
+        Processes that train (stage 2) or adapt (stage 3) the members of an ensemble side by
+        side, each with ``num_threads`` threads. The members are the same as with one process
+        (each is seeded on its own); only the wall time changes.
     """
 
     width: int = 16
@@ -123,10 +127,13 @@ class DegreeTrainSettings:
     seed: int = 0
     ensemble: int = 1
     num_threads: int | None = 1
+    jobs: int = 1
 
     def __post_init__(self) -> None:
         if not isinstance(self.ensemble, int) or self.ensemble < 1:
             raise ValueError(f"ensemble must be an integer >= 1 (members of a seed ensemble); got {self.ensemble!r}")
+        if not isinstance(self.jobs, int) or self.jobs < 1:
+            raise ValueError(f"jobs must be an integer >= 1 (processes for ensemble members); got {self.jobs!r}")
 
     def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of the network constructors."""
@@ -137,6 +144,7 @@ class DegreeTrainSettings:
     def to_dict(self) -> dict[str, Any]:
         """JSON form (metadata)."""
         d = asdict(self)
+        del d["jobs"]  # how many processes ran the members changes no model
         d["layers"], d["fc_dims"], d["k_scale"] = list(self.layers), list(self.fc_dims), list(self.k_scale)
         return d
 
@@ -222,14 +230,18 @@ def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | No
     """Run ``fit(i, settings of member i, its checkpoint dir)`` for the ``k`` members of an ensemble.
 
     Member ``i`` gets seed ``st.seed + i`` (one network each) and ``checkpoint_dir/member<i>``.
+    With ``st.jobs > 1`` the members run in that many worker processes (joblib's loky backend,
+    which also ships the ``fit`` closure and its data).
     """
-    members, hists = [], []
-    for i in range(k):
-        ck = None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}"
-        m, h = fit(i, replace(st, seed=st.seed + i, ensemble=1), ck)
-        members.append(m)
-        hists.append(h)
-    return members, hists
+    args = [(i, replace(st, seed=st.seed + i, ensemble=1, jobs=1),
+             None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}") for i in range(k)]
+    if st.jobs > 1 and k > 1:
+        from joblib import Parallel, delayed
+
+        out = Parallel(n_jobs=min(st.jobs, k), backend="loky")(delayed(fit)(*a) for a in args)
+    else:
+        out = [fit(*a) for a in args]
+    return [m for m, _ in out], [h for _, h in out]
 
 
 def ensemble_history(histories: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -72,6 +72,9 @@ def _train_args(p: argparse.ArgumentParser) -> None:
                    help="stage 2: train a seed ensemble of this many networks (seeds SEED, SEED+1, ...) and "
                         "average their probabilities (default 1: one network); stage 3 adapts each member")
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="processes training (stage 3: adapting) the ensemble members side by side; the "
+                        "members are the same as with one (default 1)")
     p.add_argument("--workers", type=int, default=1, help="processes building the inputs (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
@@ -116,7 +119,7 @@ def _settings(args: argparse.Namespace, **extra: Any) -> Any:
                                num_threads=args.threads, batch_size=args.batch_size, lr=args.lr,
                                transfer_lr=args.lr / 4, dropout=args.dropout,
                                feature_activation=args.feature_activation, head_positions=args.head_positions,
-                               select_on=args.select_on, ensemble=args.ensemble,
+                               select_on=args.select_on, ensemble=args.ensemble, jobs=args.jobs,
                                transfer_epochs=args.transfer_epochs, **extra)
 
 
@@ -252,6 +255,8 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--degree-defects", nargs="+", default=list(DEFECTS), choices=DEFECTS)
     p.add_argument("--degree-test-speeds", type=float, nargs="+", default=list(DEFAULT_TEST_SPEEDS))
     p.add_argument("--degree-epochs", type=int, default=60)
+    p.add_argument("--degree-jobs", type=int, default=None,
+                   help="processes for the members of an ensemble (default: the settings' jobs, 1)")
     p.add_argument("--degree-no-svm", action="store_true", help="skip the feature-vector SVM row (slow FEA2)")
     p.add_argument("--degree-models-out", default=None,
                    help="also keep the 4-wheelset stage-2 and MFMM stage-3 models in this directory")
@@ -288,6 +293,8 @@ def evaluate_degree(args: argparse.Namespace) -> int | str:
             text = args.degree_settings
             cfg = json.loads(Path(text).read_text() if Path(text).is_file() else text)
         st_kw = {"epochs": args.degree_epochs, **cfg.get("settings", {})}
+        if getattr(args, "degree_jobs", None) is not None:
+            st_kw["jobs"] = args.degree_jobs
         for key in ("layers", "fc_dims", "k_scale"):
             if key in st_kw:
                 st_kw[key] = tuple(st_kw[key])
