@@ -81,3 +81,21 @@ def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its
     for name in ("stage2_ca_void_CRH3.pt", "stage2_ca_void_CRH2.pt", "stage3_ca_void_CRH3_to_CRH2.pt"):
         model, _ = load_torch_model(models / name)
         assert isinstance(model, SeedEnsemble) and len(model.members) == 2
+
+
+def test_railmon_evaluate_runs_only_the_transfer_methods_asked_for(pair_dataset, tmp_path):
+    import json
+
+    settings = {"span": {"span_length_m": 8.0, "samples": 256},
+                "settings": {"width": 4, "fc_dims": [16, 8], "epochs": 1, "patience": 1, "batch_size": 4,
+                             "transfer_epochs": 1}}
+    out = tmp_path / "degree"
+    rc = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-data", str(pair_dataset),
+                       "--degree-defects", "ca_void", "--degree-tables", "14", "--degree-test-speeds", "300",
+                       "--degree-settings", json.dumps(settings), "--degree-transfer-methods", "mfmm",
+                       "--no-progress"])
+    assert rc == 0, rc
+    res = json.loads((out / "degree_results.json").read_text())
+    assert set(res["table14"]["ca_void"]["CRH2->CRH3"]) == {"none", "mfmm", "adabn_only"}
+    text = (out / "degree_report.md").read_text()
+    assert "| MFMM |" in text and "| Not transfer |" in text and "| MMD |" not in text and "| CORAL |" not in text

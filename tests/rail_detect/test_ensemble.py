@@ -125,3 +125,17 @@ def test_members_trained_in_worker_processes_are_the_members_trained_in_one(tmp_
 def test_jobs_must_be_a_positive_integer():
     with pytest.raises(ValueError, match="jobs must be an integer >= 1"):
         DegreeTrainSettings(jobs=0)
+
+
+def test_ensembles_of_several_vehicles_from_one_process_pool_are_those_trained_one_by_one():
+    from rail_detect.degree_pipeline import _train_vehicles
+
+    a, b = _data(18, "CRH3"), _data(18, "CRH2", shift=0.5)
+    st = replace(SMALL, seed=1, ensemble=2)
+    pooled = _train_vehicles([a, b], replace(st, jobs=2))
+    for d, (m, h) in zip((a, b), pooled):
+        alone, ha = train_degree(d, settings=st)
+        x = torch.as_tensor(d.X)
+        with torch.no_grad():
+            np.testing.assert_array_equal(m(x).numpy(), alone(x).numpy())
+        assert h["best_epoch"] == ha["best_epoch"]

@@ -244,6 +244,23 @@ def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | No
     return [m for m, _ in out], [h for _, h in out]
 
 
+def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings
+                    ) -> list[tuple[nn.Module, dict[str, Any]]]:
+    """:func:`train_degree` of each dataset; with ``st.jobs > 1`` and an ensemble, every
+    (dataset, member) pair goes to one process pool, so the cores stay busy across datasets."""
+    if not (st.jobs > 1 and st.ensemble > 1 and len(trains) > 1):
+        return [train_degree(t, settings=st) for t in trains]
+    from joblib import Parallel, delayed
+
+    tasks = [(t, replace(st, seed=st.seed + i, ensemble=1, jobs=1)) for t in trains for i in range(st.ensemble)]
+    out = Parallel(n_jobs=st.jobs, backend="loky")(delayed(train_degree)(t, settings=s) for t, s in tasks)
+    res = []
+    for j in range(len(trains)):
+        part = out[j * st.ensemble:(j + 1) * st.ensemble]
+        res.append((SeedEnsemble.from_models([m for m, _ in part]).eval(), ensemble_history([h for _, h in part])))
+    return res
+
+
 def ensemble_history(histories: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """History of a seed ensemble: the members' histories and their best epochs.
 
@@ -479,6 +496,7 @@ def run_degree_experiments(
     models_out: str | Path | None = None,
     results_path: str | Path | None = None,
     gains: dict[str, Any] | None = None,
+    transfer_methods: Iterable[str] | None = None,
 ) -> dict[str, Any]:
     """Train and evaluate everything Tables 11-14 and Fig. 14 report; JSON-serialisable results.
 
@@ -496,7 +514,10 @@ def run_degree_experiments(
     baselines, (5) Table 12 rates, (6) Table 11 SVM. ``results_path`` (JSON) is rewritten after
     every step, so an interrupted run leaves what it finished. ``models_out`` (a directory) keeps
     the 4-wheelset stage-2 and MFMM stage-3 models (``stage2_<defect>_<vehicle>.pt``,
-    ``stage3_<defect>_<src>_to_<tgt>.pt``).
+    ``stage3_<defect>_<src>_to_<tgt>.pt``). ``transfer_methods`` limits Table 14 to some of
+    :data:`TRANSFER_METHODS` (default all; "none", the source model on the target, always runs).
+    With ``settings.jobs > 1`` the ensemble members of all vehicles train in one pool of
+    processes.
 
     With ``span.gain_normalise`` the corrugation inputs are normalised by the corrugation gain
     of their vehicle: ``gains`` (vehicle -> CorrugationGain), else each vehicle's gain cached
@@ -509,6 +530,11 @@ def run_degree_experiments(
     st = settings or DegreeTrainSettings()
     base_span = span or DegreeSpanConfig()
     tables = set(tables)
+    methods = ["none"] + [m for m in TRANSFER_METHODS if m != "none" and (
+        transfer_methods is None or m in set(transfer_methods))]
+    unknown = set(transfer_methods or ()) - set(TRANSFER_METHODS)
+    if unknown:
+        raise ValueError(f"transfer_methods: unknown {sorted(unknown)}; allowed: {list(TRANSFER_METHODS)}")
     t13_vehicle = table13_vehicle or vehicles[0]
     res: dict[str, Any] = {"table11": {}, "table12": {}, "table13": {}, "table14": {}, "confusion": {},
                            "setup": {"dataset": str(dataset_dir), "vehicles": list(vehicles),
@@ -545,7 +571,8 @@ def run_degree_experiments(
         rate = f"{base_span.sampling_hz or data.fs_hz:g}"
         for v in vehicles:
             _log(f"{defect} {v}: stage 2, 4 wheelsets ({len(train_of[v])} train / {len(test_of[v])} test)", progress)
-            m4, h4 = train_degree(train_of[v], settings=st)
+        trained = _train_vehicles([train_of[v] for v in vehicles], st)
+        for v, (m4, h4) in zip(vehicles, trained):
             models4[defect, v] = m4
             met = evaluate_degree(m4, test_of[v])
             met["best_epoch"], met["val_accuracy"] = best_epoch_and_val_accuracy(h4)
@@ -570,7 +597,7 @@ def run_degree_experiments(
             for src, tgt in ((vehicles[0], vehicles[1]), (vehicles[1], vehicles[0])):
                 key = f"{src}->{tgt}"
                 row14 = res["table14"].setdefault(defect, {}).setdefault(key, {})
-                for method in TRANSFER_METHODS:
+                for method in methods:
                     _log(f"{defect} {key}: transfer {method}", progress)
                     mt, _ = transfer_degree(models4[defect, src], train_of[src], train_of[tgt], method, st)
                     row14[method] = evaluate_degree(mt, test_of[tgt])["accuracy"]

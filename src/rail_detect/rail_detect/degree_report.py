@@ -222,8 +222,8 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
               "| Defect | Method | " + " | ".join(dirs) + " |", "|---|---|" + "---|" * len(dirs)]
     for d in defects:
         for m, name in _METHOD_NAMES.items():
-            if m == "adabn_only" and not any(_get(results, "table14", d, k, m) is not None for k in dirs):
-                continue
+            if not any(_get(results, "table14", d, k, m) is not None for k in dirs):
+                continue  # a method this run left out (or the extra AdaBN row of older results)
             lines.append(f"| {DEFECT_TITLES[d]} | {name} | " + " | ".join(
                 cell(_get(results, "table14", d, k, m), _get(PAPER, "table14", d, k, m)) for k in dirs) + " |")
     lines += ["", "## Fig. 14: confusion matrices of the 4-wheelset models", "",

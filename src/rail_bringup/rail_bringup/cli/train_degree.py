@@ -257,6 +257,8 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--degree-epochs", type=int, default=60)
     p.add_argument("--degree-jobs", type=int, default=None,
                    help="processes for the members of an ensemble (default: the settings' jobs, 1)")
+    p.add_argument("--degree-transfer-methods", nargs="+", default=None, choices=("mmd", "coral", "mom", "mfmm"),
+                   help="Table 14 methods to run (default all; 'not transfer' always runs)")
     p.add_argument("--degree-no-svm", action="store_true", help="skip the feature-vector SVM row (slow FEA2)")
     p.add_argument("--degree-models-out", default=None,
                    help="also keep the 4-wheelset stage-2 and MFMM stage-3 models in this directory")
@@ -303,6 +305,7 @@ def evaluate_degree(args: argparse.Namespace) -> int | str:
             tables=args.degree_tables, span=DegreeSpanConfig(**cfg.get("span", {})),
             settings=DegreeTrainSettings(**st_kw), svm=not args.degree_no_svm, models_out=args.degree_models_out,
             results_path=getattr(args, "degree_results_out", None) or out / "degree_results_partial.json",
+            transfer_methods=getattr(args, "degree_transfer_methods", None),
             progress=not getattr(args, "no_progress", False))
     except (ValueError, FileNotFoundError, TypeError) as exc:
         return f"railmon evaluate: {exc}"
