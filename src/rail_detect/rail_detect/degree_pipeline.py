@@ -244,16 +244,18 @@ def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | No
     return [m for m, _ in out], [h for _, h in out]
 
 
-def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings
+def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings, progress: bool = False
                     ) -> list[tuple[nn.Module, dict[str, Any]]]:
     """:func:`train_degree` of each dataset; with ``st.jobs > 1`` and an ensemble, every
-    (dataset, member) pair goes to one process pool, so the cores stay busy across datasets."""
+    (dataset, member) pair goes to one process pool, so the cores stay busy across datasets
+    (``progress``: joblib reports each finished member)."""
     if not (st.jobs > 1 and st.ensemble > 1 and len(trains) > 1):
         return [train_degree(t, settings=st) for t in trains]
     from joblib import Parallel, delayed
 
     tasks = [(t, replace(st, seed=st.seed + i, ensemble=1, jobs=1)) for t in trains for i in range(st.ensemble)]
-    out = Parallel(n_jobs=st.jobs, backend="loky")(delayed(train_degree)(t, settings=s) for t, s in tasks)
+    out = Parallel(n_jobs=st.jobs, backend="loky", verbose=10 if progress else 0)(
+        delayed(train_degree)(t, settings=s) for t, s in tasks)
     res = []
     for j in range(len(trains)):
         part = out[j * st.ensemble:(j + 1) * st.ensemble]
@@ -571,7 +573,7 @@ def run_degree_experiments(
         rate = f"{base_span.sampling_hz or data.fs_hz:g}"
         for v in vehicles:
             _log(f"{defect} {v}: stage 2, 4 wheelsets ({len(train_of[v])} train / {len(test_of[v])} test)", progress)
-        trained = _train_vehicles([train_of[v] for v in vehicles], st)
+        trained = _train_vehicles([train_of[v] for v in vehicles], st, progress)
         for v, (m4, h4) in zip(vehicles, trained):
             models4[defect, v] = m4
             met = evaluate_degree(m4, test_of[v])
