@@ -59,7 +59,12 @@ def resolve_device(device: str | torch.device | None = None) -> torch.device:
 
 
 def _as_inputs(X: Any, name: str) -> Tensor:
-    t = torch.as_tensor(np.asarray(X, dtype=np.float32)) if not isinstance(X, Tensor) else X.float()
+    if isinstance(X, Tensor):
+        t = X.float()
+    else:
+        a = np.asarray(X, dtype=np.float32)
+        # read-only arrays (a worker process's memory map) are copied: torch tensors are writable
+        t = torch.from_numpy(a if a.flags.writeable else a.copy())
     if t.ndim != 4 or t.shape[0] < 1:
         raise ValueError(f"{name} must have shape (N, n_wheelsets, channels, L); got {tuple(t.shape)}")
     if not torch.isfinite(t).all():
