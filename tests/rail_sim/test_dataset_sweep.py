@@ -89,7 +89,8 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
 
 
 @pytest.mark.parametrize('name, per_class, speeds', [('sweep_degree_medium.yaml', 27, 9),
-                                                     ('sweep_degree_large.yaml', 42, 21)])
+                                                     ('sweep_degree_large.yaml', 42, 21),
+                                                     ('sweep_degree_ca.yaml', 84, 21)])
 def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
     from pathlib import Path
 
@@ -103,3 +104,5 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
     assert all(r.twin is not None for r in runs if r.defect is not None)
     if name == 'sweep_degree_large.yaml':
         assert len(runs) == 3024
+    if name == 'sweep_degree_ca.yaml':  # CA voids only: 2 vehicles x 21 speeds x 4 seeds x (20 + twin)
+        assert len(runs) == 3528 and {r.label for r in runs} == {'normal', 'ca_mortar_disengagement'}
