@@ -132,7 +132,7 @@ def test_ensembles_of_several_vehicles_from_one_process_pool_are_those_trained_o
 
     a, b = _data(18, "CRH3"), _data(18, "CRH2", shift=0.5)
     st = replace(SMALL, seed=1, ensemble=2)
-    pooled = _train_vehicles([a, b], replace(st, jobs=2))
+    pooled = list(_train_vehicles([a, b], replace(st, jobs=2)))
     for d, (m, h) in zip((a, b), pooled):
         alone, ha = train_degree(d, settings=st)
         x = torch.as_tensor(d.X)

@@ -28,7 +28,7 @@ import math
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 import torch
@@ -245,22 +245,22 @@ def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | No
 
 
 def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings, progress: bool = False
-                    ) -> list[tuple[nn.Module, dict[str, Any]]]:
-    """:func:`train_degree` of each dataset; with ``st.jobs > 1`` and an ensemble, every
-    (dataset, member) pair goes to one process pool, so the cores stay busy across datasets
-    (``progress``: joblib reports each finished member)."""
+                    ) -> Iterator[tuple[nn.Module, dict[str, Any]]]:
+    """:func:`train_degree` of each dataset, yielded as each is done; with ``st.jobs > 1`` and an
+    ensemble, every (dataset, member) pair goes to one process pool first, so the cores stay busy
+    across datasets (``progress``: joblib reports each finished member)."""
     if not (st.jobs > 1 and st.ensemble > 1 and len(trains) > 1):
-        return [train_degree(t, settings=st) for t in trains]
+        for t in trains:  # one at a time: a caller saves each before the next trains
+            yield train_degree(t, settings=st)
+        return
     from joblib import Parallel, delayed
 
     tasks = [(t, replace(st, seed=st.seed + i, ensemble=1, jobs=1)) for t in trains for i in range(st.ensemble)]
     out = Parallel(n_jobs=st.jobs, backend="loky", verbose=10 if progress else 0)(
         delayed(train_degree)(t, settings=s) for t, s in tasks)
-    res = []
     for j in range(len(trains)):
         part = out[j * st.ensemble:(j + 1) * st.ensemble]
-        res.append((SeedEnsemble.from_models([m for m, _ in part]).eval(), ensemble_history([h for _, h in part])))
-    return res
+        yield SeedEnsemble.from_models([m for m, _ in part]).eval(), ensemble_history([h for _, h in part])
 
 
 def ensemble_history(histories: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -573,8 +573,7 @@ def run_degree_experiments(
         rate = f"{base_span.sampling_hz or data.fs_hz:g}"
         for v in vehicles:
             _log(f"{defect} {v}: stage 2, 4 wheelsets ({len(train_of[v])} train / {len(test_of[v])} test)", progress)
-        trained = _train_vehicles([train_of[v] for v in vehicles], st, progress)
-        for v, (m4, h4) in zip(vehicles, trained):
+        for v, (m4, h4) in zip(vehicles, _train_vehicles([train_of[v] for v in vehicles], st, progress)):
             models4[defect, v] = m4
             met = evaluate_degree(m4, test_of[v])
             met["best_epoch"], met["val_accuracy"] = best_epoch_and_val_accuracy(h4)
