@@ -90,7 +90,8 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
 
 @pytest.mark.parametrize('name, per_class, speeds', [('sweep_degree_medium.yaml', 27, 9),
                                                      ('sweep_degree_large.yaml', 42, 21),
-                                                     ('sweep_degree_ca.yaml', 84, 21)])
+                                                     ('sweep_degree_ca.yaml', 84, 21),
+                                                     ('sweep_degree_corrugation.yaml', 26, 13)])
 def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
     from pathlib import Path
 
@@ -106,3 +107,9 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
         assert len(runs) == 3024
     if name == 'sweep_degree_ca.yaml':  # CA voids only: 2 vehicles x 21 speeds x 4 seeds x (20 + twin)
         assert len(runs) == 3528 and {r.label for r in runs} == {'normal', 'ca_mortar_disengagement'}
+    if name == 'sweep_degree_corrugation.yaml':  # 2 vehicles x 13 speeds x 2 seeds x (7 x 4 + twin)
+        assert len(runs) == 1508 and {r.label for r in runs} == {'normal', 'rail_corrugation'}
+        corrugations = [r.defect for r in runs if r.defect is not None]
+        assert {d['wavelength_m'] for d in corrugations} == {0.12, 0.13, 0.14, 0.15}
+        # longer than the 12 m degree span that starts 1 m before the defect: the span sees no end
+        assert min(d['length_m'] for d in corrugations) > 12.0 - 1.0
