@@ -58,6 +58,9 @@ def test_train_stage2_names_a_bad_ensemble_size_and_a_missing_dataset(pair_datas
     msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(tmp_path / "nowhere"),
                         "--out", str(out), *SPAN, *COMMON])
     assert isinstance(msg, str) and msg.startswith("railmon train stage2:")
+    msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset),
+                        str(tmp_path / "nowhere"), "--out", str(out), *SPAN, *COMMON])  # one of two missing
+    assert isinstance(msg, str) and "nowhere" in msg and not out.exists()
 
 
 def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its_models(pair_dataset, tmp_path):

@@ -172,3 +172,54 @@ def test_svm_feature_vectors_are_the_same_from_one_or_two_processes(tiny_dataset
     assert one.shape == (2, len(names)) and names2 == names and np.all(np.isfinite(one))
     np.testing.assert_array_equal(one, two)  # rows in the data's order, whatever the pool does
     assert not np.allclose(one[0], one[1])  # 250 and 350 km/h runs give different features
+
+
+@pytest.fixture(scope="module")
+def second_tiny_dataset(tmp_path_factory):
+    """One more CA-void run (300 km/h, another sweep seed) with its twin."""
+    out = tmp_path_factory.getbasetemp() / "degree_tiny_second"
+    generate(SweepConfig.from_mapping({**TINY, "name": "degree_tiny_second", "seed": 8, "speeds_kmh": [300]}),
+             out, workers=1, progress=False, shard_size=4)
+    return out
+
+
+def test_several_datasets_give_the_inputs_of_each_in_order(tiny_dataset, second_tiny_dataset):
+    import os
+
+    from rail_detect.degree_data import concat_degree_data, dataset_dirs
+
+    a = build_degree_data(tiny_dataset, "ca_void", SPAN, progress=False)
+    b = build_degree_data(second_tiny_dataset, "ca_void", SPAN, progress=False)
+    both = build_degree_data([tiny_dataset, second_tiny_dataset], "ca_void", SPAN, progress=False)
+    assert len(both) == len(a) + len(b) == 3
+    np.testing.assert_array_equal(both.X, np.concatenate([a.X, b.X]))
+    assert both.run_id.tolist() == a.run_id.tolist() + b.run_id.tolist()
+    assert sorted(both.speed_kmh.tolist()) == [250.0, 300.0, 350.0]
+    # the joined form the model metadata records names the same data
+    assert both.dataset == os.pathsep.join([str(tiny_dataset), str(second_tiny_dataset)])
+    assert dataset_dirs(both.dataset) == [str(tiny_dataset), str(second_tiny_dataset)]
+    again = build_degree_data(both.dataset, "ca_void", SPAN, progress=False)
+    np.testing.assert_array_equal(again.X, both.X)
+    assert both.manifest() != a.manifest()
+    train, test = held_out_split(both, [300.0])
+    assert both.run_id[test].tolist() == b.run_id.tolist()
+    with pytest.raises(ValueError, match="twice"):
+        build_degree_data([tiny_dataset, tiny_dataset], "ca_void", SPAN, progress=False)
+    with pytest.raises(ValueError, match="share run ids"):
+        concat_degree_data([a, a])
+    other = build_degree_data(second_tiny_dataset, "ca_void", DegreeSpanConfig(**{**SPAN.to_dict(), "samples": 256}),
+                              progress=False)
+    with pytest.raises(ValueError, match="config differs"):
+        concat_degree_data([a, other])
+
+
+def test_svm_features_find_each_run_in_its_own_dataset(tiny_dataset, second_tiny_dataset):
+    from rail_detect.degree_pipeline import svm_features
+
+    span = DegreeSpanConfig(span_length_m=12.0, span_before_m=1.0, samples=256, noise_percent=2.0)
+    both = build_degree_data([tiny_dataset, second_tiny_dataset], "ca_void", span, progress=False)
+    _, rows = svm_features(both.dataset, both)
+    _, first = svm_features(tiny_dataset, build_degree_data(tiny_dataset, "ca_void", span, progress=False))
+    _, second = svm_features(second_tiny_dataset,
+                             build_degree_data(second_tiny_dataset, "ca_void", span, progress=False))
+    np.testing.assert_array_equal(rows, np.concatenate([first, second]))

@@ -29,6 +29,13 @@ Sampling rate
 resample_poly``, anti-aliased), which is how Table 12's 5 and 2.5 kHz rows are made from a
 10 kHz dataset.
 
+Several datasets
+----------------
+``dataset_dir`` may name several dataset directories (a sequence, or one string joined with
+``os.pathsep`` as ``PATH`` is, which is how :attr:`DegreeData.dataset` records them): their
+inputs are built alike and concatenated (:func:`concat_degree_data`), e.g. two sweeps of the
+same defect with other irregularity seeds.
+
 Grouping
 --------
 Every sample keeps its vehicle, speed (km/h) and irregularity seed, so that evaluation can hold
@@ -38,6 +45,7 @@ out whole speeds with their seeds (:func:`held_out_split`).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -66,6 +74,8 @@ __all__ = [
     "GAIN_DEPTH_UNIT_M",
     "run_degree_input",
     "build_degree_data",
+    "concat_degree_data",
+    "dataset_dirs",
     "held_out_split",
 ]
 
@@ -175,7 +185,7 @@ class DegreeData:
         Sampling rate of the input records, Hz.
     config : DegreeSpanConfig
     dataset : str
-        Dataset directory it came from.
+        Dataset directory it came from (several: joined with ``os.pathsep``).
     gains : dict of str to CorrugationGain
         The corrugation gains the inputs were normalised with (``config.gain_normalise``).
     """
@@ -429,7 +439,50 @@ def _job(args: tuple) -> tuple:
     return i, x, lam, fs
 
 
-def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanConfig | None = None,
+def dataset_dirs(dataset_dir: str | Path | Sequence[str | Path]) -> list[str]:
+    """The dataset directories ``dataset_dir`` names: a path, a sequence of paths, or paths
+    joined with ``os.pathsep``. ValueError if it names none or one twice."""
+    parts = [dataset_dir] if isinstance(dataset_dir, (str, Path)) else list(dataset_dir)
+    dirs = [d for p in parts for d in str(p).split(os.pathsep) if d]
+    if not dirs:
+        raise ValueError(f"dataset_dir names no dataset directory; got {dataset_dir!r}")
+    if len(set(dirs)) != len(dirs):
+        raise ValueError(f"dataset_dir names a directory twice: {dirs}")
+    return dirs
+
+
+def concat_degree_data(parts: Sequence[DegreeData]) -> DegreeData:
+    """One :class:`DegreeData` of the samples of ``parts``, in order.
+
+    The parts must be of one defect, one span configuration, one sampling rate and one input
+    shape, and share no run id (ValueError naming the field otherwise). ``dataset`` joins the
+    parts' datasets with ``os.pathsep``; ``gains`` merges theirs."""
+    if not parts:
+        raise ValueError("concat_degree_data needs at least one DegreeData")
+    first = parts[0]
+    for p in parts[1:]:
+        for name, a, b in (("defect", first.defect, p.defect), ("config", first.config, p.config),
+                           ("fs_hz", first.fs_hz, p.fs_hz), ("input_shape", first.input_shape, p.input_shape)):
+            if a != b:
+                raise ValueError(f"concat_degree_data: {name} differs between {first.dataset!r} ({a!r}) "
+                                 f"and {p.dataset!r} ({b!r})")
+    ids = np.concatenate([p.run_id for p in parts])
+    if len(set(ids.tolist())) != len(ids):
+        raise ValueError("concat_degree_data: the parts share run ids (the same dataset twice?)")
+    gains: dict[str, Any] = {}
+    for p in parts:
+        gains.update(p.gains)
+    return replace(first, X=np.concatenate([p.X for p in parts]), y=np.concatenate([p.y for p in parts]),
+                   degree=np.concatenate([p.degree for p in parts]),
+                   vehicle=np.concatenate([p.vehicle for p in parts]), run_id=ids,
+                   speed_kmh=np.concatenate([p.speed_kmh for p in parts]),
+                   irregularity_seed=np.concatenate([p.irregularity_seed for p in parts]),
+                   wavelength_m=np.concatenate([p.wavelength_m for p in parts]),
+                   dataset=os.pathsep.join(p.dataset for p in parts), gains=gains)
+
+
+def build_degree_data(dataset_dir: str | Path | Sequence[str | Path], defect: str,
+                      config: DegreeSpanConfig | None = None,
                       vehicles: Iterable[str] | None = None, speeds_kmh: Iterable[float] | None = None,
                       workers: int = 1, progress: bool = True,
                       gains: dict[str, Any] | None = None) -> DegreeData:
@@ -437,8 +490,10 @@ def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanCo
 
     Parameters
     ----------
-    dataset_dir : path
-        A :mod:`rail_sim.dataset` directory (may be incomplete: generated runs are used).
+    dataset_dir : path, or several
+        A :mod:`rail_sim.dataset` directory (may be incomplete: generated runs are used), or
+        several (see :func:`dataset_dirs`): each must hold matching runs, and the inputs are
+        concatenated in the order given.
     defect : {"corrugation", "fastener_looseness", "ca_void"}
     config : DegreeSpanConfig, optional
     vehicles, speeds_kmh : optional filters
@@ -458,12 +513,18 @@ def build_degree_data(dataset_dir: str | Path, defect: str, config: DegreeSpanCo
     """
     from rail_sim.dataset.store import Dataset
 
+    dirs = dataset_dirs(dataset_dir)
+    if len(dirs) > 1:
+        veh_list = None if vehicles is None else list(vehicles)
+        spd_list = None if speeds_kmh is None else list(speeds_kmh)
+        return concat_degree_data([build_degree_data(d, defect, config, veh_list, spd_list, workers, progress, gains)
+                                   for d in dirs])
     classes = degree_classes(defect)
     cfg = config or DegreeSpanConfig()
     label = LABEL_OF_DEFECT[defect]
     veh = None if vehicles is None else {str(v) for v in vehicles}
     spd = None if speeds_kmh is None else [float(s) for s in speeds_kmh]
-    root = str(dataset_dir)
+    root = dirs[0]
     with Dataset(root) as ds:
         avail = set(ds.available)
         idx = []

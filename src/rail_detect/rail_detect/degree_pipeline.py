@@ -25,6 +25,7 @@ accuracy.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -35,7 +36,7 @@ import torch
 from torch import nn
 
 from .degree_classes import degree_classes
-from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, held_out_split
+from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, held_out_split
 from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels
 from .ensemble import SeedEnsemble
 from .model_store import ModelMetadata, degree_model_metadata
@@ -411,14 +412,32 @@ def _svm_feature_row(args: tuple) -> tuple[list[str], np.ndarray]:
     return list(names), _signed_log(np.asarray(v, dtype=float))
 
 
-def svm_features(dataset_dir: str | Path, data: DegreeData, workers: int = 1) -> tuple[list[str], np.ndarray]:
+def _dataset_of_runs(dataset_dir: Any, run_ids: Sequence[str]) -> list[str]:
+    """The directory of each run id among the dataset directories ``dataset_dir`` names."""
+    from rail_sim.dataset.store import Dataset
+
+    dirs = dataset_dirs(dataset_dir)
+    if len(dirs) == 1:
+        return dirs * len(run_ids)
+    where: dict[str, str] = {}
+    for d in dirs:
+        with Dataset(d) as ds:
+            where.update({s.run_id: d for s in ds.specs})
+    missing = [str(r) for r in run_ids if str(r) not in where]
+    if missing:
+        raise ValueError(f"runs {missing[:3]} are in none of the datasets {dirs}")
+    return [where[str(r)] for r in run_ids]
+
+
+def svm_features(dataset_dir: Any, data: DegreeData, workers: int = 1) -> tuple[list[str], np.ndarray]:
     """Feature vectors of the samples of ``data``: FEA1 (corrugation) or FEA2 (support defects).
 
     Computed on wheelset 1's time record of the span (corrugation: the corrugated stretch), with
     the same noise as the stage-2 input; FEA2 compares against the healthy twin. ``workers``
     processes share the runs (about 1 s per run for FEA2); the rows keep ``data``'s order.
     """
-    jobs = [(str(dataset_dir), str(rid), data.defect, data.config) for rid in data.run_id]
+    jobs = [(d, str(rid), data.defect, data.config) for d, rid in zip(_dataset_of_runs(dataset_dir, data.run_id),
+                                                                       data.run_id)]
     if workers > 1 and len(jobs) > 1:
         from concurrent.futures import ProcessPoolExecutor
 
@@ -482,7 +501,7 @@ def merge_results(*results: dict[str, Any]) -> dict[str, Any]:
 
 
 def run_degree_experiments(
-    dataset_dir: str | Path,
+    dataset_dir: str | Path | Sequence[str | Path],
     *,
     defects: Sequence[str] = ("corrugation", "fastener_looseness", "ca_void"),
     vehicles: Sequence[str] = ("CRH3", "CRH2"),
@@ -524,6 +543,9 @@ def run_degree_experiments(
     With ``span.gain_normalise`` the corrugation inputs are normalised by the corrugation gain
     of their vehicle: ``gains`` (vehicle -> CorrugationGain), else each vehicle's gain cached
     in the dataset directory (``corrugation_gain.degree_gain_cache``, simulated when absent).
+
+    ``dataset_dir`` may name several dataset directories (``degree_data.dataset_dirs``): each
+    defect's inputs are those of all of them (the gains are cached in the first).
     """
     import json
 
@@ -532,6 +554,8 @@ def run_degree_experiments(
     st = settings or DegreeTrainSettings()
     base_span = span or DegreeSpanConfig()
     tables = set(tables)
+    dirs = dataset_dirs(dataset_dir)
+    dataset_dir = os.pathsep.join(dirs)  # as DegreeData.dataset and the model metadata name them
     methods = ["none"] + [m for m in TRANSFER_METHODS if m != "none" and (
         transfer_methods is None or m in set(transfer_methods))]
     unknown = set(transfer_methods or ()) - set(TRANSFER_METHODS)
@@ -561,7 +585,7 @@ def run_degree_experiments(
     if base_span.gain_normalise:
         from .corrugation_gain import vehicle_gains
 
-        gains.update(vehicle_gains(dataset_dir, [v for v in vehicles if v not in gains], workers, progress))
+        gains.update(vehicle_gains(dirs[0], [v for v in vehicles if v not in gains], workers, progress))
     for defect in defects:  # phase 1: data, 4-wheelset models, confusion matrices
         data = build_degree_data(dataset_dir, defect, base_span, vehicles=vehicles, workers=workers,
                                  progress=progress, gains=gains)

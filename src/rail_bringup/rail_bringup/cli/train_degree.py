@@ -83,7 +83,8 @@ def add_stage2_parser(verbs: Any) -> None:
     """Register ``stage2`` under ``railmon train``."""
     p = verbs.add_parser("stage2", help="Train a stage-2 defect-degree network (seed 000 §5.2)")
     p.add_argument("--defect", required=True, choices=DEFECTS)
-    p.add_argument("--data", required=True, help="dataset directory (railmon dataset generate)")
+    p.add_argument("--data", required=True, nargs="+", metavar="DIR",
+                   help="dataset directory (railmon dataset generate); several: their runs together")
     p.add_argument("--out", required=True, help="model file to write (.pt)")
     p.add_argument("--vehicle", default=None, help="vehicle type to train on (default: the dataset's first)")
     p.add_argument("--checkpoint-dir", default=None, help="default: OUT.ckpt/")
@@ -96,10 +97,11 @@ def add_stage3_parser(verbs: Any) -> None:
     """Register ``stage3`` under ``railmon train``."""
     p = verbs.add_parser("stage3", help="Adapt a stage-2 model to another vehicle type without labels (MFMM, §5.3)")
     p.add_argument("--source-model", required=True, help="stage-2 model file")
-    p.add_argument("--target-data", required=True, help="dataset with the target vehicle's runs")
+    p.add_argument("--target-data", required=True, nargs="+", metavar="DIR",
+                   help="dataset(s) with the target vehicle's runs")
     p.add_argument("--out", required=True, help="adapted model file to write (.pt)")
-    p.add_argument("--source-data", default=None,
-                   help="dataset with the labelled source runs (default: the one in the source model's metadata)")
+    p.add_argument("--source-data", default=None, nargs="+", metavar="DIR",
+                   help="dataset(s) with the labelled source runs (default: those in the source model's metadata)")
     p.add_argument("--target-vehicle", default=None,
                    help="target vehicle type (default: the target dataset's vehicle that is not the source's)")
     p.add_argument("--method", default="mfmm", choices=("mmd", "coral", "mom", "mfmm"))
@@ -123,24 +125,29 @@ def _settings(args: argparse.Namespace, **extra: Any) -> Any:
                                transfer_epochs=args.transfer_epochs, **extra)
 
 
-def _vehicles_of(path: str) -> list[str]:
+def _vehicles_of(path: Any) -> list[str]:
+    """Vehicle types of the dataset(s) ``path`` names, in order of appearance."""
+    from rail_detect.degree_data import dataset_dirs
     from rail_sim.dataset.store import Dataset
 
-    with Dataset(path) as ds:
-        seen: list[str] = []
-        for s in ds.specs:
-            if s.vehicle not in seen:
-                seen.append(s.vehicle)
+    seen: list[str] = []
+    for d in dataset_dirs(path):
+        with Dataset(d) as ds:
+            for s in ds.specs:
+                if s.vehicle not in seen:
+                    seen.append(s.vehicle)
     return seen
 
 
-def _gains(span: Any, data_dir: str, vehicles: list[str], workers: int, progress: bool) -> dict[str, Any]:
-    """Corrugation gains of ``vehicles`` when ``span`` is gain-normalised (cached in ``data_dir``)."""
+def _gains(span: Any, data_dir: Any, vehicles: list[str], workers: int, progress: bool) -> dict[str, Any]:
+    """Corrugation gains of ``vehicles`` when ``span`` is gain-normalised (cached in the first
+    dataset directory of ``data_dir``)."""
     if not span.gain_normalise:
         return {}
     from rail_detect.corrugation_gain import vehicle_gains
+    from rail_detect.degree_data import dataset_dirs
 
-    return vehicle_gains(data_dir, vehicles, workers, progress)
+    return vehicle_gains(dataset_dirs(data_dir)[0], vehicles, workers, progress)
 
 
 def cmd_stage2(args: argparse.Namespace) -> int | str:
@@ -248,8 +255,9 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
 
 def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     """Options of the degree part of ``railmon evaluate`` (all prefixed ``--degree-``)."""
-    p.add_argument("--degree-data", default=None,
-                   help="dataset with both vehicles for Tables 11-14 (e.g. data/degree_small)")
+    p.add_argument("--degree-data", default=None, nargs="+", metavar="DIR",
+                   help="dataset(s) with both vehicles for Tables 11-14 (e.g. data/degree_small); several: "
+                        "each defect's runs of all of them")
     p.add_argument("--degree-out", default=None, help="report directory (default: --out or reports/degree)")
     p.add_argument("--degree-tables", nargs="+", default=["11", "12", "13", "14"], choices=["11", "12", "13", "14"])
     p.add_argument("--degree-defects", nargs="+", default=list(DEFECTS), choices=DEFECTS)
