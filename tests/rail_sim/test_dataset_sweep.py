@@ -67,6 +67,9 @@ def test_subset_keeps_twins_and_covers_several_defect_types():
     ({'colour': 'red'}, r"sweep: unknown field\(s\) \['colour'\]"),
     ({'track': {'length_m': 50, 'defect_start_m': 60}}, 'defect_start_m'),
     ({'seeds_per_speed': 0}, 'seeds_per_speed: expected an integer >= 1'),
+    ({'defects': {'fastener_looseness': {'rail': 'top'}}},
+     r"defects.fastener_looseness.rail: 'top' is not one of \['both', 'left', 'right'\]"),
+    ({'defects': {'rail_corrugation': {'rail': ['left', 'left']}}}, 'names a rail twice'),
 ])
 def test_invalid_sweeps_name_the_field(mapping, message):
     with pytest.raises(ValueError, match=message):
@@ -113,3 +116,18 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
         assert {d['wavelength_m'] for d in corrugations} == {0.12, 0.13, 0.14, 0.15}
         # longer than the 12 m degree span that starts 1 m before the defect: the span sees no end
         assert min(d['length_m'] for d in corrugations) > 12.0 - 1.0
+
+
+def test_a_list_of_rails_gives_a_defect_case_per_rail_and_one_rail_keeps_the_plan():
+    one = SweepConfig(speeds_kmh=(300.0,), seeds_per_speed=1, vehicles=('CRH3',), psds=('chinese_hsr',),
+                      defects={'fastener_looseness': {'count': [3, 5], 'rail': 'both'}})
+    three = SweepConfig(speeds_kmh=(300.0,), seeds_per_speed=1, vehicles=('CRH3',), psds=('chinese_hsr',),
+                        defects={'fastener_looseness': {'count': [3, 5], 'rail': ['both', 'left', 'right']}})
+    runs1, runs3 = expand(one), expand(three)
+    cases = [(r.defect['count'], r.defect['rail']) for r in runs3 if r.defect is not None]
+    assert sorted(cases) == sorted((c, rail) for c in (3, 5) for rail in ('both', 'left', 'right'))
+    assert len({r.twin for r in runs3 if r.defect is not None}) == 1  # one healthy twin for all six
+    # the 'both' runs of the three-rail sweep are the one-rail sweep's cases on the same track
+    both = {r.run_id: r for r in runs3 if r.defect is not None and r.defect['rail'] == 'both'}
+    assert set(both) == {r.run_id for r in runs1 if r.defect is not None}
+    assert {r.irregularity_seed for r in runs3} == {r.irregularity_seed for r in runs1}

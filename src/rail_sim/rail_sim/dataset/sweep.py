@@ -105,6 +105,8 @@ class SweepConfig:
             if kind not in DEFECT_TYPES:
                 raise ValueError(f'defects: {kind!r} is not one of {list(DEFECT_TYPES)}')
             merged[kind] = {**_DEFAULT_DEFECTS[kind], **dict(params or {})}
+            if 'rail' in merged[kind]:
+                _rails(merged[kind]['rail'], f'defects.{kind}.rail')
         object.__setattr__(self, 'defects', merged)
 
     @staticmethod
@@ -224,6 +226,21 @@ def _speeds(value: Any) -> tuple[float, ...]:
     return tuple(float(s) for s in speeds)
 
 
+#: Rails a corrugation or fastener defect of a sweep can be on.
+RAILS = ('both', 'left', 'right')
+
+
+def _rails(value: Any, name: str) -> list[str]:
+    """A defect's ``rail``: one of :data:`RAILS`, or a list of them (a defect case per rail)."""
+    rails = [value] if isinstance(value, str) else _list(value, name)
+    for r in rails:
+        if r not in RAILS:
+            raise ValueError(f'{name}: {r!r} is not one of {list(RAILS)}')
+    if len(set(rails)) != len(rails):
+        raise ValueError(f'{name}: {rails} names a rail twice')
+    return rails
+
+
 def _run_id(payload: Mapping[str, Any]) -> str:
     text = json.dumps(payload, sort_keys=True, separators=(',', ':'))
     return hashlib.sha1(text.encode()).hexdigest()[:16]
@@ -240,14 +257,15 @@ def _defect_runs(cfg: SweepConfig) -> list[tuple[str, float, str, dict[str, Any]
         if kind == 'rail_corrugation':
             for depth in p['depth_mm']:
                 for wl in p['wavelength_m']:
-                    out.append((kind, float(depth), 'mm', {
-                        'type': kind, 'start_m': start, 'length_m': float(p['length_m']),
-                        'wavelength_m': float(wl), 'depth_mm': float(depth),
-                        'rail': p['rail']}))
+                    for rail in _rails(p['rail'], f'defects.{kind}.rail'):
+                        out.append((kind, float(depth), 'mm', {
+                            'type': kind, 'start_m': start, 'length_m': float(p['length_m']),
+                            'wavelength_m': float(wl), 'depth_mm': float(depth), 'rail': rail}))
         elif kind == 'fastener_looseness':
             for count in p['count']:
-                out.append((kind, float(count), 'count', {
-                    'type': kind, 'start_m': start, 'count': int(count), 'rail': p['rail']}))
+                for rail in _rails(p['rail'], f'defects.{kind}.rail'):
+                    out.append((kind, float(count), 'count', {
+                        'type': kind, 'start_m': start, 'count': int(count), 'rail': rail}))
         else:
             for length in p['length_m']:
                 out.append((kind, float(length), 'm', {
