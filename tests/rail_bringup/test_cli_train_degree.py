@@ -1,6 +1,8 @@
 """`railmon train stage2` / `stage3` on a generated two-vehicle dataset: model files, ensembles, errors."""
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from rail_bringup.cli import main as railmon  # the `railmon` entry point, in process
@@ -48,6 +50,21 @@ def test_train_stage2_writes_a_seed_ensemble_and_stage3_adapts_it_to_the_other_v
     adapted, meta3 = load_torch_model(m3, expected_kind="stage3_degree/ca_void")
     assert isinstance(adapted, SeedEnsemble) and len(adapted.members) == 2
     assert meta3.vehicle_type == "CRH2" and meta3.extra["source_vehicle_type"] == "CRH3"
+
+    # the saved models read on the dataset again, without training, give the held-out accuracies
+    # the training commands recorded
+    report = tmp_path / "saved"
+    rc = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-out", str(report), "--degree-data",
+                       str(pair_dataset), "--degree-models", str(tmp_path), "--degree-test-speeds", "300",
+                       "--no-progress"])
+    assert rc == 0, rc
+    res = json.loads((report / "degree_models.json").read_text())
+    assert res["models"][m2.name]["n"] == 2 and res["models"][m3.name]["n"] == 2  # 1.3 and 3.25 m at 300 km/h
+    assert res["models"][m2.name]["accuracy"] == pytest.approx(meta.metrics["test_accuracy"])
+    assert res["models"][m3.name]["accuracy"] == pytest.approx(meta3.metrics["target_test_accuracy"])
+    assert res["models"][m3.name]["vehicle"] == "CRH2" and res["models"][m3.name]["stage"] == 3
+    assert (report / "degree_models.md").is_file() and (report / f"confusion_{m2.stem}.png").is_file()
+    assert "degree_models.md" in capsys.readouterr().out
 
 
 def test_train_stage2_names_a_bad_ensemble_size_and_a_missing_dataset(pair_dataset, tmp_path):
@@ -102,3 +119,16 @@ def test_railmon_evaluate_runs_only_the_transfer_methods_asked_for(pair_dataset,
     assert set(res["table14"]["ca_void"]["CRH2->CRH3"]) == {"none", "mfmm", "adabn_only"}
     text = (out / "degree_report.md").read_text()
     assert "| MFMM |" in text and "| Not transfer |" in text and "| MMD |" not in text and "| CORAL |" not in text
+
+
+def test_saved_models_that_cannot_read_the_dataset_say_why(pair_dataset, tmp_path):
+    """The shipped models read 10 kHz records; the pair dataset is sampled at 2.5 kHz."""
+    msg = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-data", str(pair_dataset),
+                        "--degree-models", "--degree-all-speeds", "--no-progress"])
+    assert isinstance(msg, str) and msg.startswith("railmon evaluate: no degree model")
+    assert "stage2_ca_void_CRH3.pt: model at 10000 Hz" in msg and "2500" in msg
+    assert "no generated rail_corrugation runs" in msg  # and no corrugation runs at all
+    msg = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-data", str(pair_dataset),
+                        "--degree-models", "--no-progress"])  # the default speeds: 275 and 325 km/h
+    assert "at speeds [275.0, 325.0] km/h" in msg
+    assert not (tmp_path / "degree" / "degree_models.md").exists()

@@ -170,3 +170,18 @@ def test_adapting_a_crh3_model_to_crh2_improves_crh2_accuracy_over_no_transfer(t
     print(f"CRH2 held-out accuracy: {before:.3f} without transfer, {after:.3f} after MFMM")
     assert after > before
 
+
+
+def test_confusion_errors_by_hand():
+    from rail_detect.degree_report import confusion_errors
+
+    cm = np.zeros((15, 15), dtype=int)  # loose-fastener counts 1..15
+    cm[4, 4] = 6    # 5 read as 5, six times
+    cm[4, 6] = 2    # 5 read as 7, twice: two classes off
+    cm[9, 8] = 2    # 10 read as 9, twice
+    within, mae, bias = confusion_errors(cm, "fastener_looseness")
+    assert within == pytest.approx(8 / 10)
+    assert mae == pytest.approx((2 * 2 + 2 * 1) / 10)
+    assert bias == pytest.approx((2 * 2 - 2 * 1) / 10)
+    with pytest.raises(ValueError, match="non-empty square"):
+        confusion_errors(np.zeros((15, 15)), "fastener_looseness")

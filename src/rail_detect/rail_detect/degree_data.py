@@ -541,7 +541,8 @@ def build_degree_data(dataset_dir: str | Path | Sequence[str | Path], defect: st
         specs = [ds.specs[i] for i in idx]
     if not idx:
         raise ValueError(f"dataset {root} has no generated {label} runs with healthy twins"
-                         + (f" for vehicles {sorted(veh)}" if veh else ""))
+                         + (f" for vehicles {sorted(veh)}" if veh else "")
+                         + (f" at speeds {spd} km/h" if spd is not None else ""))
     used_gains: dict[str, Any] = {}
     if cfg.gain_normalise:
         if defect != "corrugation":

@@ -270,7 +270,7 @@ class DegreeEstimator:
                                                       method=span_cfg.wavelength_method) for w in range(nw_model)])
         x = build_degree_input(rec, ref, fs_used, speed, lam, span_len, int(meta.input_shape[2]),
                                span_cfg.alignment, reference_speed_mps=v_ref)
-        gain = self._gain_of(chosen) if span_cfg.gain_normalise else None
+        gain = self.gain_of(chosen) if span_cfg.gain_normalise else None
         x = transform_input(x, span_cfg, gain=gain, speed_mps=speed,
                             wavelength_m=None if lam is None else np.broadcast_to(np.asarray(lam, float), (nw_model,)))
         with torch.no_grad():
@@ -290,10 +290,10 @@ class DegreeEstimator:
             for m in self.models:
                 if (m.stage == stage and m.defect == "corrugation" and m.metadata.vehicle_type not in out
                         and "corrugation_gain" in m.metadata.extra):
-                    out[m.metadata.vehicle_type] = self._gain_of(m)
+                    out[m.metadata.vehicle_type] = self.gain_of(m)
         return out
 
-    def _gain_of(self, m: DegreeModel) -> Any:
+    def gain_of(self, m: DegreeModel) -> Any:
         """The corrugation gain a gain-normalised model's inputs need (parsed once per model)."""
         if m.path not in self._gains:
             from .corrugation_gain import CorrugationGain

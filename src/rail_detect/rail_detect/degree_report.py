@@ -16,7 +16,7 @@ import numpy as np
 
 from .degree_classes import degree_classes
 
-__all__ = ["PAPER", "DEFECT_TITLES", "write_degree_report", "plot_confusion"]
+__all__ = ["PAPER", "DEFECT_TITLES", "write_degree_report", "plot_confusion", "confusion_errors"]
 
 DEFECT_TITLES = {"corrugation": "Rail corrugation (depth)", "fastener_looseness": "Fastener looseness (count)",
                  "ca_void": "CA mortar disengagement (length)"}
@@ -91,6 +91,20 @@ def _rate_key(d: Mapping[str, Any] | None, fs: str) -> Any:
         except ValueError:
             continue
     return None
+
+
+def confusion_errors(confusion: Any, defect: str) -> tuple[float, float, float]:
+    """``(within one class, mean absolute degree error, mean signed degree error)`` of a
+    confusion matrix (rows true, columns predicted); the errors in the class unit, signed as
+    predicted minus true."""
+    cm = np.asarray(confusion, dtype=float)
+    if cm.ndim != 2 or cm.shape[0] != cm.shape[1] or not cm.sum() > 0:
+        raise ValueError(f"confusion must be a non-empty square matrix; got shape {cm.shape}")
+    ii, jj = np.indices(cm.shape)
+    vals = np.asarray(degree_classes(defect).values, dtype=float)
+    n = cm.sum()
+    return (float(cm[np.abs(ii - jj) <= 1].sum() / n), float((cm * np.abs(vals[jj] - vals[ii])).sum() / n),
+            float((cm * (vals[jj] - vals[ii])).sum() / n))
 
 
 def plot_confusion(confusion: Any, defect: str, title: str, path: str | Path) -> Path:
@@ -238,11 +252,7 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
                 continue
             p = {**PAPER["fig14"][d]}
             p.setdefault("accuracy", _get(PAPER, "table11", d, v, "4 wheelsets"))
-            cmat = np.asarray(met["confusion"], dtype=float)
-            ii, jj = np.indices(cmat.shape)
-            within = float(cmat[np.abs(ii - jj) <= 1].sum() / cmat.sum())
-            vals = np.asarray(degree_classes(d).values)
-            mae = float((cmat * np.abs(vals[ii] - vals[jj])).sum() / cmat.sum())
+            within, mae, _ = confusion_errors(met["confusion"], d)
             lines.append(f"| {DEFECT_TITLES[d]} | {v} | {met['n']} | " + " | ".join(
                 cell(met.get(k), p.get(k)) for k in ("accuracy", "macro_precision", "micro_precision",
                                                     "macro_recall", "micro_recall"))

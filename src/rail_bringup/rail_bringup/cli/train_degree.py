@@ -277,6 +277,11 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
                         'fields}} (default: the library defaults)')
     p.add_argument("--degree-results-out", default=None,
                    help="results JSON rewritten after every step (default OUT/degree_results_partial.json)")
+    p.add_argument("--degree-models", nargs="?", const="shipped", default=None, metavar="MODEL_DIR",
+                   help="read the saved stage-2 / stage-3 models of MODEL_DIR (default: the shipped ones) on "
+                        "--degree-data instead of training: degree_models.md")
+    p.add_argument("--degree-all-speeds", action="store_true",
+                   help="with --degree-models: every run, not only those at --degree-test-speeds")
 
 
 def evaluate_degree(args: argparse.Namespace) -> int | str:
@@ -294,6 +299,8 @@ def evaluate_degree(args: argparse.Namespace) -> int | str:
         return 0
     if not getattr(args, "degree_data", None):
         return "railmon evaluate: --degree-data DIR (or --degree-results JSON) is needed for the degree tables"
+    if getattr(args, "degree_models", None):
+        return _evaluate_saved_models(args, out)
     from rail_detect.degree_data import DegreeSpanConfig
     from rail_detect.degree_pipeline import DegreeTrainSettings, run_degree_experiments
 
@@ -318,6 +325,26 @@ def evaluate_degree(args: argparse.Namespace) -> int | str:
     except (ValueError, FileNotFoundError, TypeError) as exc:
         return f"railmon evaluate: {exc}"
     md = write_degree_report(res, out)
+    print(f"wrote {md}")
+    return 0
+
+
+def _evaluate_saved_models(args: argparse.Namespace, out: Path) -> int | str:
+    """``--degree-models``: the saved models on the dataset, no training."""
+    from rail_detect.degree_model_evaluation import evaluate_degree_models, write_degree_model_report
+    from rail_detect.model_store import ModelFileError
+
+    model_dir = None if args.degree_models == "shipped" else args.degree_models
+    try:
+        res = evaluate_degree_models(args.degree_data, model_dir,
+                                     None if args.degree_all_speeds else args.degree_test_speeds,
+                                     progress=not getattr(args, "no_progress", False))
+    except (ValueError, FileNotFoundError, ModelFileError) as exc:
+        return f"railmon evaluate: {exc}"
+    md = write_degree_model_report(res, out)
+    for name, r in res["models"].items():
+        print(f"{name}: {r['n']} runs, accuracy {100 * r['accuracy']:.2f}%, within one class "
+              f"{100 * r['within_one_class']:.2f}%, mean error {r['mean_signed_error']:+.3g} {r['unit']}")
     print(f"wrote {md}")
     return 0
 

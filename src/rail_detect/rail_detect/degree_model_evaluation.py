@@ -1,0 +1,125 @@
+"""Saved stage-2 / stage-3 degree models read on a dataset, without training.
+
+:func:`evaluate_degree_models` runs every ``stage2_*.pt`` / ``stage3_*.pt`` of a model
+directory (default: the shipped models) on the defective runs of a :mod:`rail_sim.dataset`
+dataset that match the model: its defect type and the vehicle it was trained or adapted for.
+Each model's inputs are built as its metadata says (span configuration, and the corrugation
+gain it carries), so a model is read exactly as the detector node reads it. The question it
+answers is "how do these models do on runs they were not trained on": another sweep, other
+irregularity seeds, or defect cases outside the training sweep (one-rail fastener looseness).
+
+:func:`write_degree_model_report` writes ``degree_models.md`` (accuracy, within one class,
+mean absolute and signed degree error per model) with a confusion-matrix PNG per model, and
+``degree_models.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .degree_classes import degree_classes
+from .degree_data import DegreeSpanConfig, build_degree_data
+from .degree_estimator import DegreeEstimator
+from .degree_pipeline import evaluate_degree
+from .degree_report import DEFECT_TITLES, confusion_errors, plot_confusion
+
+__all__ = ["evaluate_degree_models", "write_degree_model_report"]
+
+
+def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model_dir: str | Path | None = None,
+                           speeds_kmh: Iterable[float] | None = None, workers: int = 1,
+                           progress: bool = True) -> dict[str, Any]:
+    """Every degree model of ``model_dir`` on the matching runs of ``dataset_dir``.
+
+    Parameters
+    ----------
+    dataset_dir : path, or several (see :func:`rail_detect.degree_data.dataset_dirs`)
+    model_dir : path, optional
+        Directory of ``stage2_*.pt`` / ``stage3_*.pt`` files; default the shipped models.
+    speeds_kmh : iterable of float, optional
+        Only runs at these speeds (km/h), e.g. the models' held-out speeds when the dataset is
+        their training sweep; default all runs.
+    workers : int
+        Processes for building the inputs.
+
+    Returns
+    -------
+    dict
+        ``{"dataset": str, "model_dir": str, "speeds_kmh": list or None, "models": {file name:
+        {"defect", "stage", "vehicle", "source_vehicle", "n", "accuracy", "within_one_class",
+        "mean_abs_error", "mean_signed_error", "unit", "confusion", ...}}, "skipped": {file name:
+        reason}}``. A model without matching runs in the dataset is listed in ``skipped``.
+
+    Raises
+    ------
+    ValueError
+        If no model matches any run of the dataset.
+    """
+    est = DegreeEstimator.from_directory(model_dir)
+    speeds = None if speeds_kmh is None else [float(s) for s in speeds_kmh]
+    cache: dict[tuple[str, DegreeSpanConfig, str], Any] = {}
+    models: dict[str, Any] = {}
+    skipped: dict[str, str] = {}
+    for m in est.models:
+        meta = m.metadata
+        # the rate the model was trained at: a faster dataset is decimated, a slower one skipped
+        span = replace(DegreeSpanConfig(**meta.extra["span"]), sampling_hz=float(meta.sampling_rate_hz))
+        vehicle = meta.vehicle_type
+        key = (m.defect, span, vehicle)
+        if key not in cache:
+            gains = {vehicle: est.gain_of(m)} if span.gain_normalise else None
+            try:
+                cache[key] = build_degree_data(dataset_dir, m.defect, span, vehicles=[vehicle], speeds_kmh=speeds,
+                                               workers=workers, progress=progress, gains=gains)
+            except ValueError as exc:
+                cache[key] = f"model at {meta.sampling_rate_hz:g} Hz, {meta.span_length_m:g} m span: {exc}"
+        data = cache[key]
+        if isinstance(data, str):
+            skipped[m.path.name] = data
+            continue
+        met = evaluate_degree(m.model, data)
+        within, mae, bias = confusion_errors(met["confusion"], m.defect)
+        models[m.path.name] = {
+            **met, "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
+            "source_vehicle": meta.extra.get("source_vehicle_type"), "within_one_class": within,
+            "mean_abs_error": mae, "mean_signed_error": bias, "unit": degree_classes(m.defect).unit,
+            "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist()))}
+    if not models:
+        raise ValueError(f"no degree model of {model_dir or 'the shipped models'} matches a run of {dataset_dir}: "
+                         + "; ".join(f"{k}: {v}" for k, v in skipped.items()))
+    return {"dataset": str(dataset_dir), "model_dir": str(model_dir or "shipped models"), "speeds_kmh": speeds,
+            "models": models, "skipped": skipped}
+
+
+def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
+    """Write ``degree_models.md``, ``degree_models.json`` and a confusion PNG per model; returns the .md path."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "degree_models.json").write_text(json.dumps(results, indent=1, sort_keys=True))
+    speeds = results.get("speeds_kmh")
+    lines = ["# Saved degree models on a dataset", "",
+             f"Models `{results['model_dir']}` on the defective runs of `{results['dataset']}` "
+             + (f"at {speeds} km/h" if speeds else "(all speeds)")
+             + ", each model on the runs of its defect type and vehicle, inputs built as its metadata says.", "",
+             "| Model | Defect | Stage | Vehicle | n | accuracy | within 1 class | mean abs. error | mean signed error |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    images = []
+    for name, r in results["models"].items():
+        stage = "2" if r["stage"] == 2 else f"3 (from {r['source_vehicle']})"
+        lines.append(f"| `{name}` | {DEFECT_TITLES[r['defect']]} | {stage} | {r['vehicle']} | {r['n']} | "
+                     f"{100 * r['accuracy']:.2f}% | {100 * r['within_one_class']:.2f}% | "
+                     f"{r['mean_abs_error']:.3g} {r['unit']} | {r['mean_signed_error']:+.3g} {r['unit']} |")
+        png = plot_confusion(r["confusion"], r["defect"], f"{name}: accuracy {100 * r['accuracy']:.1f}%",
+                             out / f"confusion_{Path(name).stem}.png")
+        images.append(f"![{name}]({png.name})")
+    if results.get("skipped"):
+        lines += ["", "Models without matching runs:", ""]
+        lines += [f"* `{k}`: {v}" for k, v in results["skipped"].items()]
+    md = out / "degree_models.md"
+    md.write_text("\n".join(lines + [""] + images) + "\n")
+    return md
