@@ -56,13 +56,16 @@ def test_train_stage2_writes_a_seed_ensemble_and_stage3_adapts_it_to_the_other_v
     report = tmp_path / "saved"
     rc = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-out", str(report), "--degree-data",
                        str(pair_dataset), "--degree-models", str(tmp_path), "--degree-test-speeds", "300",
-                       "--no-progress"])
+                       "--degree-group-by", "length_m", "--no-progress"])
     assert rc == 0, rc
     res = json.loads((report / "degree_models.json").read_text())
     assert res["models"][m2.name]["n"] == 2 and res["models"][m3.name]["n"] == 2  # 1.3 and 3.25 m at 300 km/h
     assert res["models"][m2.name]["accuracy"] == pytest.approx(meta.metrics["test_accuracy"])
     assert res["models"][m3.name]["accuracy"] == pytest.approx(meta3.metrics["target_test_accuracy"])
     assert res["models"][m3.name]["vehicle"] == "CRH2" and res["models"][m3.name]["stage"] == 3
+    groups = res["models"][m2.name]["groups"]  # per void length: one run each
+    assert set(groups) == {"1.3", "3.25"} and all(g["n"] == 1 for g in groups.values())
+    assert sum(g["accuracy"] for g in groups.values()) / 2 == pytest.approx(res["models"][m2.name]["accuracy"])
     assert (report / "degree_models.md").is_file() and (report / f"confusion_{m2.stem}.png").is_file()
     assert "degree_models.md" in capsys.readouterr().out
 

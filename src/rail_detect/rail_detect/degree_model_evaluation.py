@@ -23,7 +23,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .degree_classes import degree_classes
-from .degree_data import DegreeSpanConfig, build_degree_data
+from .degree_data import DegreeSpanConfig, build_degree_data, dataset_dirs
 from .degree_estimator import DegreeEstimator
 from .degree_pipeline import evaluate_degree
 from .degree_report import DEFECT_TITLES, confusion_errors, plot_confusion
@@ -31,9 +31,26 @@ from .degree_report import DEFECT_TITLES, confusion_errors, plot_confusion
 __all__ = ["evaluate_degree_models", "write_degree_model_report"]
 
 
+def _defect_field(dataset_dir: Any, run_ids: Sequence[str], name: str) -> list[str]:
+    """``str(spec.defect[name])`` of each run (KeyError-free: a run without the field gives "-")."""
+    from rail_sim.dataset.store import Dataset
+
+    where: dict[str, str] = {}
+    for d in dataset_dirs(dataset_dir):
+        with Dataset(d) as ds:
+            where.update({s.run_id: str((s.defect or {}).get(name, "-")) for s in ds.specs})
+    return [where[str(r)] for r in run_ids]
+
+
+def _summary(model: Any, data: Any) -> dict[str, Any]:
+    met = evaluate_degree(model, data)
+    within, mae, bias = confusion_errors(met["confusion"], data.defect)
+    return {**met, "within_one_class": within, "mean_abs_error": mae, "mean_signed_error": bias}
+
+
 def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model_dir: str | Path | None = None,
                            speeds_kmh: Iterable[float] | None = None, workers: int = 1,
-                           progress: bool = True) -> dict[str, Any]:
+                           progress: bool = True, group_by: str | None = None) -> dict[str, Any]:
     """Every degree model of ``model_dir`` on the matching runs of ``dataset_dir``.
 
     Parameters
@@ -46,14 +63,18 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         their training sweep; default all runs.
     workers : int
         Processes for building the inputs.
+    group_by : str, optional
+        A field of the runs' defect mappings (``rail``, ``wavelength_m``, ...): each model's
+        figures also per value of it, under ``"groups"``.
 
     Returns
     -------
     dict
         ``{"dataset": str, "model_dir": str, "speeds_kmh": list or None, "models": {file name:
         {"defect", "stage", "vehicle", "source_vehicle", "n", "accuracy", "within_one_class",
-        "mean_abs_error", "mean_signed_error", "unit", "confusion", ...}}, "skipped": {file name:
-        reason}}``. A model without matching runs in the dataset is listed in ``skipped``.
+        "mean_abs_error", "mean_signed_error", "unit", "confusion", "groups", ...}}, "skipped":
+        {file name: reason}}``. A model without matching runs in the dataset is listed in
+        ``skipped``. Errors are in the class unit, signed as predicted minus true.
 
     Raises
     ------
@@ -82,18 +103,18 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         if isinstance(data, str):
             skipped[m.path.name] = data
             continue
-        met = evaluate_degree(m.model, data)
-        within, mae, bias = confusion_errors(met["confusion"], m.defect)
-        models[m.path.name] = {
-            **met, "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
-            "source_vehicle": meta.extra.get("source_vehicle_type"), "within_one_class": within,
-            "mean_abs_error": mae, "mean_signed_error": bias, "unit": degree_classes(m.defect).unit,
-            "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist()))}
+        row = {**_summary(m.model, data), "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
+               "source_vehicle": meta.extra.get("source_vehicle_type"), "unit": degree_classes(m.defect).unit,
+               "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist()))}
+        if group_by:
+            values = np.array(_defect_field(dataset_dir, data.run_id, group_by))
+            row["groups"] = {v: _summary(m.model, data.subset(values == v)) for v in sorted(set(values))}
+        models[m.path.name] = row
     if not models:
         raise ValueError(f"no degree model of {model_dir or 'the shipped models'} matches a run of {dataset_dir}: "
                          + "; ".join(f"{k}: {v}" for k, v in skipped.items()))
     return {"dataset": str(dataset_dir), "model_dir": str(model_dir or "shipped models"), "speeds_kmh": speeds,
-            "models": models, "skipped": skipped}
+            "group_by": group_by, "models": models, "skipped": skipped}
 
 
 def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
@@ -109,11 +130,17 @@ def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -
              "| Model | Defect | Stage | Vehicle | n | accuracy | within 1 class | mean abs. error | mean signed error |",
              "|---|---|---|---|---|---|---|---|---|"]
     images = []
+    group_by = results.get("group_by")
+
+    def cells(r: Mapping[str, Any], unit: str) -> str:
+        return (f"{r['n']} | {100 * r['accuracy']:.2f}% | {100 * r['within_one_class']:.2f}% | "
+                f"{r['mean_abs_error']:.3g} {unit} | {r['mean_signed_error']:+.3g} {unit} |")
+
     for name, r in results["models"].items():
         stage = "2" if r["stage"] == 2 else f"3 (from {r['source_vehicle']})"
-        lines.append(f"| `{name}` | {DEFECT_TITLES[r['defect']]} | {stage} | {r['vehicle']} | {r['n']} | "
-                     f"{100 * r['accuracy']:.2f}% | {100 * r['within_one_class']:.2f}% | "
-                     f"{r['mean_abs_error']:.3g} {r['unit']} | {r['mean_signed_error']:+.3g} {r['unit']} |")
+        lines.append(f"| `{name}` | {DEFECT_TITLES[r['defect']]} | {stage} | {r['vehicle']} | " + cells(r, r["unit"]))
+        for value, g in (r.get("groups") or {}).items():
+            lines.append(f"| ... {group_by} = {value} | | | | " + cells(g, r["unit"]))
         png = plot_confusion(r["confusion"], r["defect"], f"{name}: accuracy {100 * r['accuracy']:.1f}%",
                              out / f"confusion_{Path(name).stem}.png")
         images.append(f"![{name}]({png.name})")

@@ -282,6 +282,8 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
                         "--degree-data instead of training: degree_models.md")
     p.add_argument("--degree-all-speeds", action="store_true",
                    help="with --degree-models: every run, not only those at --degree-test-speeds")
+    p.add_argument("--degree-group-by", default=None, metavar="FIELD",
+                   help="with --degree-models: also per value of this defect field (e.g. rail, wavelength_m)")
 
 
 def evaluate_degree(args: argparse.Namespace) -> int | str:
@@ -338,7 +340,8 @@ def _evaluate_saved_models(args: argparse.Namespace, out: Path) -> int | str:
     try:
         res = evaluate_degree_models(args.degree_data, model_dir,
                                      None if args.degree_all_speeds else args.degree_test_speeds,
-                                     progress=not getattr(args, "no_progress", False))
+                                     progress=not getattr(args, "no_progress", False),
+                                     group_by=getattr(args, "degree_group_by", None))
     except (ValueError, FileNotFoundError, ModelFileError) as exc:
         return f"railmon evaluate: {exc}"
     md = write_degree_model_report(res, out)
