@@ -70,7 +70,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     Returns
     -------
     dict
-        ``{"dataset": str, "model_dir": str, "speeds_kmh": list or None, "models": {file name:
+        ``{"datasets": list of str, "model_dir": str, "speeds_kmh": list or None, "models": {file name:
         {"defect", "stage", "vehicle", "source_vehicle", "n", "accuracy", "within_one_class",
         "mean_abs_error", "mean_signed_error", "unit", "confusion", "groups", ...}}, "skipped":
         {file name: reason}}``. A model without matching runs in the dataset is listed in
@@ -113,7 +113,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     if not models:
         raise ValueError(f"no degree model of {model_dir or 'the shipped models'} matches a run of {dataset_dir}: "
                          + "; ".join(f"{k}: {v}" for k, v in skipped.items()))
-    return {"dataset": str(dataset_dir), "model_dir": str(model_dir or "shipped models"), "speeds_kmh": speeds,
+    return {"datasets": dataset_dirs(dataset_dir), "model_dir": str(model_dir or "shipped models"), "speeds_kmh": speeds,
             "group_by": group_by, "models": models, "skipped": skipped}
 
 
@@ -124,7 +124,8 @@ def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -
     (out / "degree_models.json").write_text(json.dumps(results, indent=1, sort_keys=True))
     speeds = results.get("speeds_kmh")
     lines = ["# Saved degree models on a dataset", "",
-             f"Models `{results['model_dir']}` on the defective runs of `{results['dataset']}` "
+             f"Models `{results['model_dir']}` on the defective runs of "
+             + ", ".join(f"`{d}`" for d in results["datasets"]) + " "
              + (f"at {speeds} km/h" if speeds else "(all speeds)")
              + ", each model on the runs of its defect type and vehicle, inputs built as its metadata says.", "",
              "| Model | Defect | Stage | Vehicle | n | accuracy | within 1 class | mean abs. error | mean signed error |",
