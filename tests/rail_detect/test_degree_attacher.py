@@ -72,3 +72,28 @@ def test_a_span_that_left_the_buffer_is_given_up(stream):
     for b in blocks:
         assert att.on_block(b) == []
     assert att.failures == 1 and 'left the buffer' in att.last_error
+
+
+@pytest.mark.parametrize('length_m, wavelength_m', [
+    (6.0, 0.12), (30.0, 0.13),
+    # short corrugation at the trailing wheelsets' bogie-phase gain minimum (0.13 m at 300 km/h:
+    # a third of the gain at 0.12 m): the entry / exit transients dominate and it reads 0.10 mm
+    # (README_degree, "Known limits"); strict, so a model that learns it makes this fail
+    pytest.param(6.0, 0.13, marks=pytest.mark.xfail(strict=True, reason='known limit: short corrugation '
+                                                                         'at a gain minimum reads high'))])
+def test_the_shipped_corrugation_models_read_the_depth_of_a_short_and_a_long_corrugation(length_m, wavelength_m):
+    """A 6 m corrugation fills half of the 12 m degree span, a 30 m one all of it; the depth is read
+    within one class (0.01 mm) either way."""
+    scen = parse_scenario({**SCENARIO, 'seed': 5, 'track': {**SCENARIO['track'],
+                                                             'irregularity': {'psd': 'chinese_hsr', 'seed': 9}},
+                           'defects': [{'type': 'rail_corrugation', 'start_m': 60, 'length_m': length_m,
+                                        'wavelength_m': wavelength_m, 'depth_mm': 0.08, 'rail': 'both'}]})
+    blocks = [b.block for b in stream_scenario(scen, 0.1)]
+    ref = TrackReference.from_blocks(b.block for b in stream_scenario(healthy_twin(scen), 0.1))
+    att = DegreeAttacher(DegreeEstimator.from_directory(None), ref)
+    att.on_report(Defect(defect_type='rail_corrugation', severity_level=2, mileage_start_m=60.0,
+                         mileage_end_m=60.0 + length_m, confidence=0.9, stage='svm', defect_id='c-1',
+                         vehicle_type='CRH3'))
+    updated = [r for b in blocks for r in att.on_block(b)]
+    assert len(updated) == 1 and att.failures == 0, att.last_error
+    assert updated[0].degree_unit == 'mm' and updated[0].degree == pytest.approx(0.08, abs=0.0101)

@@ -9,6 +9,7 @@ vehicle (matplotlib, Agg backend). Missing entries are shown as "-".
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -73,6 +74,11 @@ def _get(d: Mapping[str, Any] | None, *keys: str) -> Any:
             return None
         d = d[k]
     return d
+
+
+def _dirs(dataset: str) -> str:
+    """Markdown of a results' dataset entry: several directories (``os.pathsep``-joined) as ``a`` + ``b``."""
+    return " + ".join(f"`{d}`" for d in dataset.split(os.pathsep) if d) or "`?`"
 
 
 def _pct(x: Any, ours: bool = True) -> str:
@@ -152,7 +158,7 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
     lines = ["# Defect degree recognition (seed 000 §5.2-5.3): ours vs the paper", ""]
     datasets = sorted({str(v.get("dataset")) for v in (setup.get("per_defect") or {}).values()}) \
         or [str(setup.get("dataset", "?"))]
-    lines += [f"Dataset{'s' if len(datasets) > 1 else ''} " + ", ".join(f"`{d}`" for d in datasets)
+    lines += [f"Dataset{'s' if len(datasets) > 1 else ''} " + ", ".join(_dirs(d) for d in datasets)
               + f"; held-out test speeds {setup.get('test_speeds_kmh', '?')} km/h "
               "(their irregularity seeds are never used in training). Accuracy on the held-out runs; "
               "paper's figures in brackets.", ""]
@@ -183,7 +189,7 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
             if sp.get("log_amplitude_mps2"):
                 opts.append(f"log_amplitude_mps2={sp['log_amplitude_mps2']}")
             inp = f"{sp.get('samples')} samples over {sp.get('span_length_m')} m; " + (", ".join(opts) or "raw")
-            lines.append(f"| {DEFECT_TITLES.get(d, d)} | `{v.get('dataset')}` | {inp} | {network(v.get('settings') or {})} |")
+            lines.append(f"| {DEFECT_TITLES.get(d, d)} | {_dirs(str(v.get('dataset')))} | {inp} | {network(v.get('settings') or {})} |")
         lines.append("")
     elif setup.get("settings"):
         lines += [f"Network: {network(setup['settings'])}.", ""]
