@@ -76,6 +76,7 @@ __all__ = [
     "build_degree_data",
     "concat_degree_data",
     "dataset_dirs",
+    "runs_of",
     "held_out_split",
 ]
 
@@ -449,6 +450,22 @@ def dataset_dirs(dataset_dir: str | Path | Sequence[str | Path]) -> list[str]:
     if len(set(dirs)) != len(dirs):
         raise ValueError(f"dataset_dir names a directory twice: {dirs}")
     return dirs
+
+
+def runs_of(dataset_dir: str | Path | Sequence[str | Path], run_ids: Iterable[str]) -> list[tuple[str, Any]]:
+    """``(dataset directory, RunSpec)`` of each run id among the directories ``dataset_dir``
+    names (:func:`dataset_dirs`); ValueError naming the ids found in none of them."""
+    from rail_sim.dataset.store import Dataset
+
+    where: dict[str, tuple[str, Any]] = {}
+    for d in dataset_dirs(dataset_dir):
+        with Dataset(d) as ds:
+            where.update({s.run_id: (d, s) for s in ds.specs})
+    ids = [str(r) for r in run_ids]
+    missing = [r for r in ids if r not in where]
+    if missing:
+        raise ValueError(f"runs {missing[:3]} are in none of the datasets {dataset_dirs(dataset_dir)}")
+    return [where[r] for r in ids]
 
 
 def concat_degree_data(parts: Sequence[DegreeData]) -> DegreeData:

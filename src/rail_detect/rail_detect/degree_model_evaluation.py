@@ -23,23 +23,12 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from .degree_classes import degree_classes
-from .degree_data import DegreeSpanConfig, build_degree_data, dataset_dirs
+from .degree_data import DegreeSpanConfig, build_degree_data, dataset_dirs, runs_of
 from .degree_estimator import DegreeEstimator
 from .degree_pipeline import evaluate_degree
 from .degree_report import DEFECT_TITLES, confusion_errors, plot_confusion
 
 __all__ = ["evaluate_degree_models", "write_degree_model_report"]
-
-
-def _defect_field(dataset_dir: Any, run_ids: Sequence[str], name: str) -> list[str]:
-    """``str(spec.defect[name])`` of each run (KeyError-free: a run without the field gives "-")."""
-    from rail_sim.dataset.store import Dataset
-
-    where: dict[str, str] = {}
-    for d in dataset_dirs(dataset_dir):
-        with Dataset(d) as ds:
-            where.update({s.run_id: str((s.defect or {}).get(name, "-")) for s in ds.specs})
-    return [where[str(r)] for r in run_ids]
 
 
 def _summary(model: Any, data: Any) -> dict[str, Any]:
@@ -107,7 +96,8 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
                "source_vehicle": meta.extra.get("source_vehicle_type"), "unit": degree_classes(m.defect).unit,
                "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist()))}
         if group_by:
-            values = np.array(_defect_field(dataset_dir, data.run_id, group_by))
+            values = np.array([str((spec.defect or {}).get(group_by, "-"))
+                               for _, spec in runs_of(dataset_dir, data.run_id)])
             row["groups"] = {v: _summary(m.model, data.subset(values == v)) for v in sorted(set(values))}
         models[m.path.name] = row
     if not models:

@@ -36,7 +36,7 @@ import torch
 from torch import nn
 
 from .degree_classes import degree_classes
-from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, held_out_split
+from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, held_out_split, runs_of
 from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels
 from .ensemble import SeedEnsemble
 from .model_store import ModelMetadata, degree_model_metadata
@@ -412,23 +412,6 @@ def _svm_feature_row(args: tuple) -> tuple[list[str], np.ndarray]:
     return list(names), _signed_log(np.asarray(v, dtype=float))
 
 
-def _dataset_of_runs(dataset_dir: Any, run_ids: Sequence[str]) -> list[str]:
-    """The directory of each run id among the dataset directories ``dataset_dir`` names."""
-    from rail_sim.dataset.store import Dataset
-
-    dirs = dataset_dirs(dataset_dir)
-    if len(dirs) == 1:
-        return dirs * len(run_ids)
-    where: dict[str, str] = {}
-    for d in dirs:
-        with Dataset(d) as ds:
-            where.update({s.run_id: d for s in ds.specs})
-    missing = [str(r) for r in run_ids if str(r) not in where]
-    if missing:
-        raise ValueError(f"runs {missing[:3]} are in none of the datasets {dirs}")
-    return [where[str(r)] for r in run_ids]
-
-
 def svm_features(dataset_dir: Any, data: DegreeData, workers: int = 1) -> tuple[list[str], np.ndarray]:
     """Feature vectors of the samples of ``data``: FEA1 (corrugation) or FEA2 (support defects).
 
@@ -436,8 +419,9 @@ def svm_features(dataset_dir: Any, data: DegreeData, workers: int = 1) -> tuple[
     the same noise as the stage-2 input; FEA2 compares against the healthy twin. ``workers``
     processes share the runs (about 1 s per run for FEA2); the rows keep ``data``'s order.
     """
-    jobs = [(d, str(rid), data.defect, data.config) for d, rid in zip(_dataset_of_runs(dataset_dir, data.run_id),
-                                                                       data.run_id)]
+    dirs = dataset_dirs(dataset_dir)
+    where = [dirs[0]] * len(data) if len(dirs) == 1 else [d for d, _ in runs_of(dirs, data.run_id)]
+    jobs = [(d, str(rid), data.defect, data.config) for d, rid in zip(where, data.run_id)]
     if workers > 1 and len(jobs) > 1:
         from concurrent.futures import ProcessPoolExecutor
 
