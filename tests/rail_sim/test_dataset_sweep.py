@@ -96,7 +96,8 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                                                      ('sweep_degree_ca.yaml', 84, 21),
                                                      ('sweep_degree_corrugation.yaml', 26, 13),
                                                      ('sweep_degree_fastener_rails.yaml', 4, 2),
-                                                     ('sweep_degree_fastener_one_rail.yaml', 42, 21)])
+                                                     ('sweep_degree_fastener_one_rail.yaml', 42, 21),
+                                                     ('sweep_degree_corrugation_short.yaml', 26, 13)])
 def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
     from pathlib import Path
 
@@ -116,6 +117,8 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
         assert len(runs) == 368 and {r.defect['rail'] for r in runs if r.defect} == {'both', 'left', 'right'}
     if name == 'sweep_degree_fastener_one_rail.yaml':  # 2 vehicles x 21 speeds x 2 seeds x (15 x 2 rails + twin)
         assert len(runs) == 2604 and {r.defect['rail'] for r in runs if r.defect} == {'left', 'right'}
+    if name == 'sweep_degree_corrugation_short.yaml':  # 2 vehicles x 13 speeds x 2 seeds x (7 x 2 + twin)
+        assert len(runs) == 780 and {r.defect['length_m'] for r in runs if r.defect} == {6.0}
     if name == 'sweep_degree_corrugation.yaml':  # 2 vehicles x 13 speeds x 2 seeds x (7 x 4 + twin)
         assert len(runs) == 1508 and {r.label for r in runs} == {'normal', 'rail_corrugation'}
         corrugations = [r.defect for r in runs if r.defect is not None]
