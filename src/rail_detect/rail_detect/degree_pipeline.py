@@ -419,9 +419,8 @@ def svm_features(dataset_dir: Any, data: DegreeData, workers: int = 1) -> tuple[
     the same noise as the stage-2 input; FEA2 compares against the healthy twin. ``workers``
     processes share the runs (about 1 s per run for FEA2); the rows keep ``data``'s order.
     """
-    dirs = dataset_dirs(dataset_dir)
-    where = [dirs[0]] * len(data) if len(dirs) == 1 else [d for d, _ in runs_of(dirs, data.run_id)]
-    jobs = [(d, str(rid), data.defect, data.config) for d, rid in zip(where, data.run_id)]
+    jobs = [(d, str(rid), data.defect, data.config) for (d, _), rid in zip(runs_of(dataset_dir, data.run_id),
+                                                                            data.run_id)]
     if workers > 1 and len(jobs) > 1:
         from concurrent.futures import ProcessPoolExecutor
 

@@ -254,16 +254,17 @@ def _defect_runs(cfg: SweepConfig) -> list[tuple[str, float, str, dict[str, Any]
         if kind not in cfg.defects:
             continue
         p = cfg.defects[kind]
+        rails = _rails(p['rail'], f'defects.{kind}.rail') if 'rail' in p else []
         if kind == 'rail_corrugation':
             for depth in p['depth_mm']:
                 for wl in p['wavelength_m']:
-                    for rail in _rails(p['rail'], f'defects.{kind}.rail'):
+                    for rail in rails:
                         out.append((kind, float(depth), 'mm', {
                             'type': kind, 'start_m': start, 'length_m': float(p['length_m']),
                             'wavelength_m': float(wl), 'depth_mm': float(depth), 'rail': rail}))
         elif kind == 'fastener_looseness':
             for count in p['count']:
-                for rail in _rails(p['rail'], f'defects.{kind}.rail'):
+                for rail in rails:
                     out.append((kind, float(count), 'count', {
                         'type': kind, 'start_m': start, 'count': int(count), 'rail': rail}))
         else:
