@@ -6,6 +6,7 @@ import json
 import pytest
 
 from rail_bringup.cli import main as railmon  # the `railmon` entry point, in process
+from rail_detect.degree_model_evaluation import evaluate_degree_models
 from rail_detect.ensemble import SeedEnsemble
 from rail_detect.model_store import load_torch_model
 from rail_sim.dataset.factory import generate
@@ -68,6 +69,13 @@ def test_train_stage2_writes_a_seed_ensemble_and_stage3_adapts_it_to_the_other_v
     assert sum(g["accuracy"] for g in groups.values()) / 2 == pytest.approx(res["models"][m2.name]["accuracy"])
     assert (report / "degree_models.md").is_file() and (report / f"confusion_{m2.stem}.png").is_file()
     assert "degree_models.md" in capsys.readouterr().out
+    # --degree-defects picks the models read; one the directory lacks is named
+    msg = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-out", str(tmp_path / "none"),
+                        "--degree-data", str(pair_dataset), "--degree-models", str(tmp_path),
+                        "--degree-defects", "corrugation", "--no-progress"])
+    assert isinstance(msg, str) and "no degree model of ['corrugation']" in msg and "ca_void" in msg
+    with pytest.raises(ValueError, match=r"defects: unknown \['rust'\]; allowed"):
+        evaluate_degree_models(pair_dataset, tmp_path, defects=["rust"])
 
 
 def test_train_stage2_names_a_bad_ensemble_size_and_a_missing_dataset(pair_dataset, tmp_path):

@@ -77,10 +77,9 @@ def test_a_span_that_left_the_buffer_is_given_up(stream):
 @pytest.mark.parametrize('length_m, wavelength_m', [
     (6.0, 0.12), (30.0, 0.13),
     # short corrugation at the trailing wheelsets' bogie-phase gain minimum (0.13 m at 300 km/h:
-    # a third of the gain at 0.12 m): the entry / exit transients dominate and it reads 0.10 mm
-    # (README_degree, "Known limits"); strict, so a model that learns it makes this fail
-    pytest.param(6.0, 0.13, marks=pytest.mark.xfail(strict=True, reason='known limit: short corrugation '
-                                                                         'at a gain minimum reads high'))])
+    # a third of the gain at 0.12 m): the entry / exit transients dominate; models trained without
+    # 6 m corrugations at 0.13 m read it 0.10 mm (README_degree, "Corrugation length")
+    (6.0, 0.13)])
 def test_the_shipped_corrugation_models_read_the_depth_of_a_short_and_a_long_corrugation(length_m, wavelength_m):
     """A 6 m corrugation fills half of the 12 m degree span, a 30 m one all of it; the depth is read
     within one class (0.01 mm) either way."""

@@ -39,7 +39,8 @@ def _summary(model: Any, data: Any) -> dict[str, Any]:
 
 def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model_dir: str | Path | None = None,
                            speeds_kmh: Iterable[float] | None = None, workers: int = 1,
-                           progress: bool = True, group_by: str | None = None) -> dict[str, Any]:
+                           progress: bool = True, group_by: str | None = None,
+                           defects: Iterable[str] | None = None) -> dict[str, Any]:
     """Every degree model of ``model_dir`` on the matching runs of ``dataset_dir``.
 
     Parameters
@@ -55,6 +56,9 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     group_by : str, optional
         A field of the runs' defect mappings (``rail``, ``wavelength_m``, ...): each model's
         figures also per value of it, under ``"groups"``.
+    defects : iterable of str, optional
+        Only the models of these defect types (``corrugation``, ``fastener_looseness``,
+        ``ca_void``); default every model.
 
     Returns
     -------
@@ -68,14 +72,21 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     Raises
     ------
     ValueError
-        If no model matches any run of the dataset.
+        If a defect type is unknown, or no model matches any run of the dataset.
     """
+    wanted = None if defects is None else set(defects)
+    if wanted is not None and not wanted <= set(DEFECT_TITLES):
+        raise ValueError(f"defects: unknown {sorted(wanted - set(DEFECT_TITLES))}; allowed {sorted(DEFECT_TITLES)}")
     est = DegreeEstimator.from_directory(model_dir)
+    chosen = [m for m in est.models if wanted is None or m.defect in wanted]
+    if not chosen:
+        raise ValueError(f"defects: {model_dir or 'the shipped models'} has no degree model of "
+                         f"{sorted(wanted or ())}; it has {sorted({m.defect for m in est.models})}")
     speeds = None if speeds_kmh is None else [float(s) for s in speeds_kmh]
     cache: dict[tuple[str, DegreeSpanConfig, str], Any] = {}
     models: dict[str, Any] = {}
     skipped: dict[str, str] = {}
-    for m in est.models:
+    for m in chosen:
         meta = m.metadata
         # the rate the model was trained at: a faster dataset is decimated, a slower one skipped
         span = replace(DegreeSpanConfig(**meta.extra["span"]), sampling_hz=float(meta.sampling_rate_hz))

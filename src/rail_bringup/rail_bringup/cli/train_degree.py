@@ -341,7 +341,8 @@ def _evaluate_saved_models(args: argparse.Namespace, out: Path) -> int | str:
         res = evaluate_degree_models(args.degree_data, model_dir,
                                      None if args.degree_all_speeds else args.degree_test_speeds,
                                      progress=not getattr(args, "no_progress", False),
-                                     group_by=getattr(args, "degree_group_by", None))
+                                     group_by=getattr(args, "degree_group_by", None),
+                                     defects=args.degree_defects)
     except (ValueError, FileNotFoundError, ModelFileError) as exc:
         return f"railmon evaluate: {exc}"
     md = write_degree_model_report(res, out)
