@@ -71,6 +71,9 @@ def test_demo_reports_match_the_ground_truth(demo):
     assert ('fastener_looseness', 'K123+500.0 .. K123+505.0') in _rows(proc.stdout)
     # --rate 0 is an offline run: the features node holds every block, whatever the load
     assert 'the features node queues up to' in out
+    # ... and the detector keeps the whole run for the degree models (the reports come late)
+    overrides = yaml.safe_load((bag.parent / 'demo_logs' / 'demo_parameters.yaml').read_text())
+    assert overrides['detector']['ros__parameters']['degree_buffer_m'] >= SCENARIO['track']['length_m']
     assert 'blocks dropped' not in out, out
 
 

@@ -160,7 +160,12 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     except ScenarioError as exc:
         return f'railmon demo: {exc}'
     queue_size = None
+    # At --rate 0 the accelerations reach the detector directly while the stage-1 reports wait
+    # for the features node, which on a loaded machine can fall the whole run behind: the
+    # detector then keeps the whole run for the degree models instead of its on-board 1500 m.
+    degree_buffer_m = None
     if args.rate == 0:
+        degree_buffer_m = scen.length_m + 100.0
         try:
             queue_size = max(50, run_blocks(scen, _simulator_chunk_s(params)) + 10)
         except (ValueError, TypeError, AttributeError, yaml.YAMLError) as exc:
@@ -200,7 +205,8 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
           f'{format_mileage(scen.start_mileage_m)}')
     if queue_size is not None:
         print(f'railmon demo: --rate 0: the features node queues up to {queue_size} blocks (the '
-              'whole run), so none is dropped')
+              f'whole run) and the detector keeps {degree_buffer_m:g} m of accelerations for the '
+              'degree models, so none is dropped')
     rclpy.init()
     node = rclpy.create_node('railmon_demo')
     reports: dict[str, Any] = {}
@@ -250,9 +256,12 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         features = {'reference_bag': str(Path(reference).resolve())}
         if queue_size is not None:
             features['queue_size'] = queue_size
+        detector = {'reference_bag': str(Path(reference).resolve())}
+        if degree_buffer_m is not None:
+            detector['degree_buffer_m'] = degree_buffer_m
         overrides.write_text(yaml.safe_dump({
             'features': {'ros__parameters': features},
-            'detector': {'ros__parameters': {'reference_bag': str(Path(reference).resolve())}}}))
+            'detector': {'ros__parameters': detector}}))
         common = (params, overrides)
         graph.start(NodeSpec('rail_detect', 'detector', 'detector', common))
         graph.start(NodeSpec('rail_features', 'features', 'features', common))
