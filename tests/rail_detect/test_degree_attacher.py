@@ -59,6 +59,15 @@ def test_the_degree_comes_once_the_span_is_covered_for_every_wheelset(stream, ve
     assert again.degree == d.degree and again.stage == stage
 
 
+def test_a_report_that_comes_after_the_whole_span_gets_its_degree_at_once(stream):
+    blocks, ref = stream
+    att = DegreeAttacher(DegreeEstimator.from_directory(None), ref)
+    for b in blocks:                       # the train has passed before stage 1 reports
+        assert att.on_block(b) == []
+    d = att.on_report(_report('CRH3'))
+    assert d.stage == 'resnet' and 0.325 <= d.degree <= 6.5 and not att.pending and att.failures == 0
+
+
 def test_without_a_reference_reports_pass_unchanged(stream):
     att = DegreeAttacher(DegreeEstimator.from_directory(None), None)
     rep = _report('CRH3')

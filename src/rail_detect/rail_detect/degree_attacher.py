@@ -76,6 +76,11 @@ class DegreeAttacher:
             self.last_error = str(exc)
             return report
         self.pending[report.defect_id] = _Pending(report, span)
+        # the blocks may all be here already (a report that comes after the train has passed,
+        # an offline run): then no later block would trigger the estimate
+        for done in self._ready():
+            if done.defect_id == report.defect_id:
+                return done
         return report
 
     def _covered(self, span: tuple[float, float]) -> bool:
