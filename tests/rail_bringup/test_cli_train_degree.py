@@ -143,3 +143,23 @@ def test_saved_models_that_cannot_read_the_dataset_say_why(pair_dataset, tmp_pat
                         "--degree-models", "--no-progress"])  # the default speeds: 275 and 325 km/h
     assert "at speeds [275.0, 325.0] km/h" in msg
     assert not (tmp_path / "degree" / "degree_models.md").exists()
+
+
+def test_train_stage2_for_an_uncertain_span_start_and_read_it_with_misplaced_starts(pair_dataset, tmp_path):
+    m2 = tmp_path / "stage2_ca_void_CRH3.pt"
+    rc = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
+                       "--out", str(m2), "--span-before", "2", "--start-jitter", "1", *SPAN, *COMMON])
+    assert rc == 0, rc
+    # the file is for the node's span (256 samples), the margins were training data only
+    _, meta = load_torch_model(m2, expected_input_shape=[4, 5, 256])
+    assert meta.extra["span"]["start_jitter_m"] == 1.0 and meta.extra["span"]["span_before_m"] == 2.0
+    rc = railmon.main(["evaluate", "--report", str(tmp_path), "--degree-out", str(tmp_path / "jit"), "--degree-data",
+                       str(pair_dataset), "--degree-models", str(tmp_path), "--degree-test-speeds", "300",
+                       "--degree-start-jitter", "0.5", "--no-progress"])
+    assert rc == 0, rc
+    res = json.loads((tmp_path / "jit" / "degree_models.json").read_text())
+    assert res["start_jitter_m"] == 0.5 and res["models"][m2.name]["n"] == 2
+    assert "+-0.5 m of the exact one" in (tmp_path / "jit" / "degree_models.md").read_text()
+    msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--out",
+                        str(tmp_path / "bad.pt"), "--start-jitter", "5", *SPAN, *COMMON])
+    assert isinstance(msg, str) and "start_jitter_m must be in [0, span_length_m / 2]" in msg

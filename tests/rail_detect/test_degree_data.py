@@ -1,6 +1,8 @@
 """Stage-2 inputs from real (simulated) dataset runs: shapes, passage order, alignment, padding."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -223,3 +225,58 @@ def test_svm_features_find_each_run_in_its_own_dataset(tiny_dataset, second_tiny
     _, second = svm_features(second_tiny_dataset,
                              build_degree_data(second_tiny_dataset, "ca_void", span, progress=False))
     np.testing.assert_array_equal(rows, np.concatenate([first, second]))
+
+
+JITTER = DegreeSpanConfig(span_length_m=8.0, span_before_m=1.5, samples=512, noise_percent=0.0, start_jitter_m=0.5)
+
+
+def test_start_jitter_is_validated_with_the_field_named():
+    with pytest.raises(ValueError, match="start_jitter_m"):
+        DegreeSpanConfig(span_length_m=8.0, start_jitter_m=-0.1)
+    with pytest.raises(ValueError, match="start_jitter_m"):
+        DegreeSpanConfig(span_length_m=8.0, start_jitter_m=4.5)
+    with pytest.raises(ValueError, match="alignment 'space'"):
+        DegreeSpanConfig(span_length_m=8.0, alignment="time", start_jitter_m=0.5)
+
+
+def test_inputs_with_margins_centre_on_the_inputs_proper(tiny_dataset):
+    """The margins are extra track on the same distance grid: the centred crop is the span the
+    node reads for an exact start, and a crop at offset k is the span starting k samples later."""
+    d = build_degree_data(tiny_dataset, "ca_void", JITTER, progress=False)
+    m = JITTER.margin_samples
+    assert m == 32 and d.margin == m and d.X.shape == (2, 4, 5, 512 + 2 * m)
+    plain = build_degree_data(tiny_dataset, "ca_void", replace(JITTER, start_jitter_m=0.0), progress=False)
+    c = d.centred()
+    assert c.margin == 0 and c.X.shape == plain.X.shape
+    # the same track samples, up to the band-limited resampling of a record with other ends
+    # (measured: 1.7 % RMS here, below the 2 % measurement noise the training inputs carry)
+    assert _rel_rms(c.X[..., 1:, :], plain.X[..., 1:, :]) < 0.03
+    # a start 0.5 m later (k = 2 m) is the plain span built 0.5 m later
+    later = build_degree_data(tiny_dataset, "ca_void", replace(JITTER, start_jitter_m=0.0, span_before_m=1.0),
+                              progress=False)
+    # (6.2 % RMS: this crop ends where the built record ends, and the two resamplings' end
+    # effects differ there)
+    k = d.crops(np.full(2, 2 * m))
+    assert _rel_rms(k.X[..., 1:, :], later.X[..., 1:, :]) < 0.08
+    # and not the span it was cut from (the check can fail)
+    assert _rel_rms(k.X[..., 1:, :], plain.X[..., 1:, :]) > 0.3
+
+
+def _rel_rms(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((a - b) ** 2) / np.mean(b ** 2)))
+
+
+def test_jittered_crops_are_seeded_and_stay_inside_the_margins(tiny_dataset):
+    d = build_degree_data(tiny_dataset, "ca_void", JITTER, progress=False)
+    a, b = d.jittered(3), d.jittered(3)
+    assert np.array_equal(a.X, b.X) and a.X.shape == (2, 4, 5, 512)
+    with pytest.raises(ValueError, match="offsets must lie in"):
+        d.crops(np.array([0, 2 * d.margin + 1]))
+    with pytest.raises(ValueError, match="offsets must be integers"):
+        d.crops(np.array([0.5, 1.0]))
+    # every offset in [0, 2m] reproduces X[..., k:k+512]
+    ks = np.array([0, 2 * d.margin])
+    cut = d.crops(ks)
+    for i, k in enumerate(ks):
+        assert np.array_equal(cut.X[i], d.X[i, ..., k:k + 512])
+    assert d.subset(np.array([True, False])).margin == d.margin

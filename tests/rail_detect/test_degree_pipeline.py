@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -65,6 +66,25 @@ def test_stage2_and_stage3_model_files_carry_and_check_their_metadata(tmp_path):
         load_torch_model(p3, expected_kind="stage2_degree/ca_void")
     with pytest.raises(ModelFileError, match="sampling_rate_hz"):
         load_torch_model(p2, expected_sampling_rate_hz=10000.0)
+
+
+def test_a_model_trained_on_inputs_with_margins_is_saved_for_the_span_proper(tmp_path):
+    """Margins are training data only: the file says the node's input length, and the model is
+    evaluated (and adapted) on crops of that length."""
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8), head_positions=2, epochs=2, batch_size=4)
+    cfg = DegreeSpanConfig(samples=64, span_length_m=12.0, span_before_m=3.0, start_jitter_m=1.5)
+    m = cfg.margin_samples
+    src = _fake_data(8, "CRH3")
+    src.X = np.random.default_rng(1).normal(size=(8, 4, 5, 64 + 2 * m)).astype(np.float32)
+    src.config, src.margin = cfg, m
+    model, hist = train_degree(src, settings=st)
+    meta = stage2_metadata(model, src, "CRH3", {}, st)
+    assert m == 8 and meta.input_shape == [4, 5, 64] and meta.extra["span"]["start_jitter_m"] == 1.5
+    assert evaluate_degree(model, src)["n"] == 8  # read on the centred crops
+    tgt = _fake_data(8, "CRH2")
+    tgt.X, tgt.config, tgt.margin = src.X.copy(), cfg, m
+    adapted, _ = transfer_degree(model, src, tgt, "mfmm", replace(st, transfer_epochs=1))
+    assert evaluate_degree(adapted, tgt)["n"] == 8
 
 
 def test_report_puts_our_tables_beside_the_papers_and_draws_confusion_matrices(tmp_path):

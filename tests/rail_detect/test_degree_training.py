@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from rail_detect.degree_training import (adapt_batchnorm, evaluate_accuracy, fit_degree_model, fit_transfer,
+from rail_detect.degree_training import (adapt_batchnorm, crop_inputs, evaluate_accuracy, fit_degree_model, fit_transfer,
                                          plot_training_history, predict_labels, stratified_split)
 
 TINY = dict(width=8, layers=(1, 1, 1, 1), fc_dims=(32, 16), dropout=0.0)
@@ -171,3 +171,47 @@ def test_selecting_on_validation_accuracy_keeps_the_most_accurate_epoch():
     assert evaluate_accuracy(model, X[val], y[val]) == pytest.approx(acc.max())  # those weights restored
     with pytest.raises(ValueError, match="select_on must be 'val_loss' or 'val_accuracy'"):
         fit_degree_model(X, y, select_on="accuracy", progress=False)
+
+
+def _bursts(n_per_class, seed, widths, L, margin, nw=4):
+    """Spans of L + 2 margin samples where the class is the width of a burst that starts at sample
+    ``margin + 24`` (a defect of that length at the true start, as the dataset inputs have it)."""
+    rng = np.random.default_rng(seed)
+    y = np.repeat(np.arange(len(widths)), n_per_class)
+    X = np.zeros((y.size, nw, 5, L + 2 * margin), np.float32)
+    for k, c in enumerate(y):
+        noise = 0.3 * rng.standard_normal((nw, 4, L + 2 * margin))
+        X[k, :, 1:] = noise
+        s = margin + 24
+        X[k, :, 3, s:s + widths[c]] += 1.0  # measured vertical: a step response of that length
+    return X, y
+
+
+def test_training_on_jittered_crops_reads_the_length_wherever_the_span_starts():
+    """An exactly aligned model can read a length from where the step ends; with the span start
+    off by up to 16 samples only a model trained on jittered crops still reads the width
+    (measured: 100 % against 47 % on shifted spans; 97 % and 90 % on exact starts)."""
+    widths, L, margin = [12, 24, 36], 128, 16
+    X, y = _bursts(24, 0, widths, L, margin)
+    Xte, yte = _bursts(10, 1, widths, L, margin)
+    offsets = np.random.default_rng(2).integers(0, 2 * margin + 1, len(yte))
+    shifted = crop_inputs(torch.as_tensor(Xte), offsets, L)
+    kw = dict(num_classes=3, val_fraction=0.25, epochs=50, batch_size=8, lr=3e-3, patience=50,
+              model_kwargs=dict(TINY, head_positions=8), seed=0, progress=False, num_threads=1,
+              select_on="val_accuracy")
+    jit, hist = fit_degree_model(X, y, crop_length=L, **kw)
+    aligned, _ = fit_degree_model(X[..., margin:margin + L], y, **kw)
+    acc_jit = evaluate_accuracy(jit, shifted, yte)
+    acc_aligned = evaluate_accuracy(aligned, shifted, yte)
+    assert acc_jit >= 0.9
+    assert acc_jit > acc_aligned + 0.15
+    assert evaluate_accuracy(jit, Xte[..., margin:margin + L], yte) >= 0.9  # and an exact start too
+    assert evaluate_accuracy(aligned, Xte[..., margin:margin + L], yte) >= 0.85  # which it learnt
+    with pytest.raises(ValueError, match="crop_length"):
+        fit_degree_model(X, y, crop_length=L + 2 * margin + 1, **kw)
+
+
+def test_crop_inputs_cuts_each_sample_at_its_offset():
+    X = torch.arange(2 * 3 * 10, dtype=torch.float32).reshape(2, 1, 3, 10)
+    c = crop_inputs(X, [0, 3], 4)
+    assert torch.equal(c[0], X[0, ..., 0:4]) and torch.equal(c[1], X[1, ..., 3:7])

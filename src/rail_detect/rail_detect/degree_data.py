@@ -130,6 +130,17 @@ class DegreeSpanConfig:
         directly in units of 0.1 mm of depth at every speed and wavelength; the speed- and
         wavelength-dependent vehicle-track transfer (including the bogie phase) is taken out by
         physics, not learned. Corrugation models only; needs a gain of the run's vehicle.
+    start_jitter_m : float
+        Training for an uncertain span start, m (0: the input starts exactly ``span_before_m``
+        ahead of the true defect start). The detector node cuts the span from the stage-1 span
+        start, which is off from the true start by metres (median localisation error 1.85 m on
+        the stage-1 held-out runs), and a model trained on exactly aligned spans reads a shifted
+        defect as another degree (the first CA models: 94 % aligned, 26-31 % at 0.25 m, 8-10 %
+        at 1 m). With ``start_jitter_m > 0`` the inputs are built over ``margin`` extra samples
+        of track on each side (``round(start_jitter_m / (span_length_m / samples))``) and
+        training crops each one at a uniformly drawn offset in ``[-margin, margin]`` samples per
+        epoch (:attr:`DegreeData.margin`). ``span_before_m`` must then leave room ahead of the
+        defect for the earliest start. Space alignment only. The node reads the span proper.
     """
 
     span_length_m: float = 12.0
@@ -144,8 +155,13 @@ class DegreeSpanConfig:
     wavelength_method: str = "eemd"
     reference_rms_normalise: bool = False
     gain_normalise: bool = False
+    start_jitter_m: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.start_jitter_m) and 0 <= self.start_jitter_m <= 0.5 * self.span_length_m):
+            raise ValueError(f"start_jitter_m must be in [0, span_length_m / 2] m; got {self.start_jitter_m!r}")
+        if self.start_jitter_m > 0 and self.alignment != "space":
+            raise ValueError("start_jitter_m > 0 needs alignment 'space' (crops are whole samples of track)")
         if not self.span_length_m > 0 or self.span_before_m < 0:
             raise ValueError("span_length_m must be > 0 m and span_before_m >= 0 m")
         if self.alignment not in ("space", "time"):
@@ -162,6 +178,21 @@ class DegreeSpanConfig:
     def to_dict(self) -> dict[str, Any]:
         """JSON form (model metadata ``extra``)."""
         return asdict(self)
+
+    @property
+    def margin_samples(self) -> int:
+        """Extra samples of track built on each side of the span for ``start_jitter_m``."""
+        return int(round(self.start_jitter_m * self.samples / self.span_length_m))
+
+    def with_margin(self) -> "DegreeSpanConfig":
+        """The configuration that builds a span and its margins in one input (no jitter of its own)."""
+        m = self.margin_samples
+        if m == 0:
+            return self
+        dx = self.span_length_m / self.samples
+        return replace(self, span_before_m=self.span_before_m + m * dx,
+                       span_length_m=self.span_length_m + 2 * m * dx, samples=self.samples + 2 * m,
+                       start_jitter_m=0.0)
 
 
 @dataclass
@@ -189,6 +220,10 @@ class DegreeData:
         Dataset directory it came from (several: joined with ``os.pathsep``).
     gains : dict of str to CorrugationGain
         The corrugation gains the inputs were normalised with (``config.gain_normalise``).
+    margin : int
+        Samples of extra track before and after the span in ``X`` (``config.start_jitter_m``):
+        the input proper of a sample is ``X[..., margin:margin + config.samples]``
+        (:meth:`centred`), and :meth:`crops` / :meth:`jittered` cut it at other starts.
     """
 
     defect: str
@@ -204,14 +239,40 @@ class DegreeData:
     config: DegreeSpanConfig = field(default_factory=DegreeSpanConfig)
     dataset: str = ""
     gains: dict[str, Any] = field(default_factory=dict)
+    margin: int = 0
 
     def __len__(self) -> int:
         return int(self.y.shape[0])
 
     @property
     def input_shape(self) -> tuple[int, int, int]:
-        """Shape of one sample, (n_wheelsets, 5, L)."""
+        """Shape of one sample, (n_wheelsets, 5, L), margins included."""
         return tuple(int(s) for s in self.X.shape[1:])  # type: ignore[return-value]
+
+    def crops(self, offsets: Any) -> "DegreeData":
+        """The samples cut at per-sample starts ``offsets`` (int, shape (N,), in ``[0, 2 margin]``
+        samples; ``margin`` is the true span start), without margins."""
+        k = np.asarray(offsets)
+        if k.shape != (len(self),) or not np.issubdtype(k.dtype, np.integer):
+            raise ValueError(f"offsets must be integers of shape ({len(self)},); got {k.dtype} {k.shape}")
+        if k.size and (k.min() < 0 or k.max() > 2 * self.margin):
+            raise ValueError(f"offsets must lie in [0, {2 * self.margin}] samples (margin {self.margin})")
+        n = self.X.shape[-1] - 2 * self.margin
+        idx = k[:, None] + np.arange(n)[None, :]
+        X = np.take_along_axis(self.X, idx[:, None, None, :], axis=-1)
+        return replace(self, X=X, margin=0)
+
+    def centred(self) -> "DegreeData":
+        """The inputs proper (span start exactly ``span_before_m`` ahead of the defect start)."""
+        return self if self.margin == 0 else self.crops(np.full(len(self), self.margin))
+
+    def jittered(self, seed: int) -> "DegreeData":
+        """Each sample cut at a start drawn uniformly within the margins (``seed``): the span as a
+        stage-1 start off by up to ``config.start_jitter_m`` gives it."""
+        if self.margin == 0:
+            return self
+        rng = np.random.default_rng(seed)
+        return self.crops(rng.integers(0, 2 * self.margin + 1, len(self)))
 
     def subset(self, mask: np.ndarray) -> "DegreeData":
         """Samples selected by a boolean mask or an index array."""
@@ -571,7 +632,8 @@ def build_degree_data(dataset_dir: str | Path | Sequence[str | Path], defect: st
             raise ValueError(f"gain_normalise: no corrugation gain for vehicles {missing}; "
                              f"gains given for {sorted(given)}")
         used_gains = {v: given[v] for v in run_vehicles}
-    jobs = [(root, i, cfg, used_gains) for i in idx]
+    build_cfg = cfg.with_margin()
+    jobs = [(root, i, build_cfg, used_gains) for i in idx]
     results: dict[int, tuple] = {}
     bar = tqdm(total=len(jobs), desc=f"stage-2 inputs {defect}", disable=not progress) if tqdm else None
     if workers > 1:
@@ -608,6 +670,7 @@ def build_degree_data(dataset_dir: str | Path | Sequence[str | Path], defect: st
         config=cfg,
         dataset=root,
         gains=used_gains,
+        margin=cfg.margin_samples,
     )
 
 

@@ -40,7 +40,8 @@ def _summary(model: Any, data: Any) -> dict[str, Any]:
 def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model_dir: str | Path | None = None,
                            speeds_kmh: Iterable[float] | None = None, workers: int = 1,
                            progress: bool = True, group_by: str | None = None,
-                           defects: Iterable[str] | None = None) -> dict[str, Any]:
+                           defects: Iterable[str] | None = None, start_jitter_m: float = 0.0,
+                           seed: int = 0) -> dict[str, Any]:
     """Every degree model of ``model_dir`` on the matching runs of ``dataset_dir``.
 
     Parameters
@@ -59,6 +60,10 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     defects : iterable of str, optional
         Only the models of these defect types (``corrugation``, ``fastener_looseness``,
         ``ca_void``); default every model.
+    start_jitter_m : float, default 0
+        Read each run with its span start drawn uniformly within this many metres of the
+        model's exact start (``seed``), as the node gets it from the stage-1 span: how much of
+        the accuracy survives a misplaced start. 0: the exact start.
 
     Returns
     -------
@@ -89,7 +94,8 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     for m in chosen:
         meta = m.metadata
         # the rate the model was trained at: a faster dataset is decimated, a slower one skipped
-        span = replace(DegreeSpanConfig(**meta.extra["span"]), sampling_hz=float(meta.sampling_rate_hz))
+        span = replace(DegreeSpanConfig(**meta.extra["span"]), sampling_hz=float(meta.sampling_rate_hz),
+                       start_jitter_m=float(start_jitter_m))
         vehicle = meta.vehicle_type
         key = (m.defect, span, vehicle)
         if key not in cache:
@@ -103,6 +109,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         if isinstance(data, str):
             skipped[m.path.name] = data
             continue
+        data = data.jittered(seed)
         row = {**_summary(m.model, data), "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
                "source_vehicle": meta.extra.get("source_vehicle_type"), "unit": degree_classes(m.defect).unit,
                "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist()))}
@@ -115,7 +122,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         raise ValueError(f"no degree model of {model_dir or 'the shipped models'} matches a run of {dataset_dir}: "
                          + "; ".join(f"{k}: {v}" for k, v in skipped.items()))
     return {"datasets": dataset_dirs(dataset_dir), "model_dir": str(model_dir or "shipped models"), "speeds_kmh": speeds,
-            "group_by": group_by, "models": models, "skipped": skipped}
+            "group_by": group_by, "start_jitter_m": float(start_jitter_m), "models": models, "skipped": skipped}
 
 
 def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
@@ -128,7 +135,9 @@ def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -
              f"Models `{results['model_dir']}` on the defective runs of "
              + ", ".join(f"`{d}`" for d in results["datasets"]) + " "
              + (f"at {speeds} km/h" if speeds else "(all speeds)")
-             + ", each model on the runs of its defect type and vehicle, inputs built as its metadata says.", "",
+             + ", each model on the runs of its defect type and vehicle, inputs built as its metadata says"
+             + (f", the span start drawn within +-{results['start_jitter_m']:g} m of the exact one"
+                if results.get("start_jitter_m") else "") + ".", "",
              "| Model | Defect | Stage | Vehicle | n | accuracy | within 1 class | mean abs. error | mean signed error |",
              "|---|---|---|---|---|---|---|---|---|"]
     images = []

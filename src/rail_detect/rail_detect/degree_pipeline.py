@@ -196,9 +196,10 @@ def build_model(architecture: str, defect: str, n_wheelsets: int, settings: Degr
 
 
 def _inputs(data: DegreeData, n_wheelsets: int) -> np.ndarray:
+    """The first ``n_wheelsets`` of the inputs proper (the centred crop of inputs with margins)."""
     if not 1 <= n_wheelsets <= data.X.shape[1]:
         raise ValueError(f"n_wheelsets must be in 1..{data.X.shape[1]}; got {n_wheelsets}")
-    return data.X[:, :n_wheelsets]
+    return data.centred().X[:, :n_wheelsets]
 
 
 def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelsets: int | None = None,
@@ -219,7 +220,8 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         torch.manual_seed(st.seed)
         model = build_model(architecture, train.defect, nw, st)
     return fit_degree_model(
-        _inputs(train, nw), train.y, num_classes=degree_classes(train.defect).num_classes, model=model,
+        train.X[:, :nw], train.y, num_classes=degree_classes(train.defect).num_classes, model=model,
+        crop_length=train.X.shape[-1] - 2 * train.margin,
         val_fraction=st.val_fraction, epochs=st.epochs, batch_size=st.batch_size, lr=st.lr,
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
         checkpoint_dir=checkpoint_dir,
@@ -285,7 +287,8 @@ def best_epoch_and_val_accuracy(history: dict[str, Any]) -> tuple[Any, Any]:
 
 def evaluate_degree(model: nn.Module, data: DegreeData, n_wheelsets: int | None = None,
                     device: str | None = None) -> dict[str, Any]:
-    """:func:`classification_metrics` of a model on labelled spans."""
+    """:func:`classification_metrics` of a model on labelled spans (inputs with margins: their
+    centred crops; pass ``data.jittered(seed)`` for spans with uncertain starts)."""
     nw = getattr(model, "n_wheelsets", data.X.shape[1]) if n_wheelsets is None else n_wheelsets
     pred = predict_labels(model, _inputs(data, nw), device=device)
     return classification_metrics(data.y, pred, degree_classes(data.defect).num_classes)
@@ -314,6 +317,8 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
         return SeedEnsemble.from_models(members).eval(), {"method": method, "members": hists}
     k1, k2, k3 = (a * b for a, b in zip(k, st.k_scale))
     nw = getattr(source_model, "n_wheelsets", source.X.shape[1])
+    # inputs with margins: adapt on spans cut at drawn starts, as the node will feed the model
+    source, target_unlabelled = source.jittered(st.seed), target_unlabelled.jittered(st.seed + 1)
     model, hist = fit_transfer(
         source_model, _inputs(source, nw), source.y, _inputs(target_unlabelled, nw), k1=k1, k2=k2, k3=k3,
         epochs=st.transfer_epochs, batch_size=st.batch_size, lr=st.transfer_lr, weight_decay=st.weight_decay,
@@ -341,7 +346,7 @@ def stage2_metadata(model: nn.Module, train: DegreeData, vehicle: str, metrics: 
     ex = {"span": train.config.to_dict(), "settings": settings.to_dict(), "dataset": train.dataset,
           "train_speeds_kmh": sorted(set(train.speed_kmh.tolist())), **_gain_extra(train, vehicle),
           **(extra or {})}
-    return degree_model_metadata(train.defect, stage=2, input_shape=(nw,) + train.input_shape[1:],
+    return degree_model_metadata(train.defect, stage=2, input_shape=(nw, train.X.shape[2], train.X.shape[3] - 2 * train.margin),
                                  sampling_rate_hz=train.fs_hz, span_length_m=train.config.span_length_m,
                                  vehicle_type=vehicle, manifest=train.manifest(), metrics=metrics, extra=ex)
 
@@ -586,6 +591,11 @@ def run_degree_experiments(
             met["best_epoch"], met["val_accuracy"] = best_epoch_and_val_accuracy(h4)
             if isinstance(m4, SeedEnsemble):  # what each member alone gets: the spread the ensemble averages
                 met["member_accuracy"] = [evaluate_degree(m, test_of[v])["accuracy"] for m in m4.members]
+            if test_of[v].margin:  # the span start off by up to start_jitter_m, as stage 1 gives it
+                jit = evaluate_degree(m4, test_of[v].jittered(st.seed + 7))
+                met["jittered"] = {"start_jitter_m": base_span.start_jitter_m, "accuracy": jit["accuracy"],
+                                   "confusion": jit["confusion"]}
+                res.setdefault("jittered", {}).setdefault("table11", {}).setdefault(defect, {})[v] = jit["accuracy"]
             res["confusion"].setdefault(defect, {})[v] = met
             res["table11"].setdefault(defect, {}).setdefault(v, {})["4 wheelsets"] = met["accuracy"]
             res["table12"].setdefault(defect, {}).setdefault(v, {})[rate] = met["accuracy"]
@@ -609,6 +619,9 @@ def run_degree_experiments(
                     _log(f"{defect} {key}: transfer {method}", progress)
                     mt, _ = transfer_degree(models4[defect, src], train_of[src], train_of[tgt], method, st)
                     row14[method] = evaluate_degree(mt, test_of[tgt])["accuracy"]
+                    if test_of[tgt].margin:
+                        res.setdefault("jittered", {}).setdefault("table14", {}).setdefault(defect, {}).setdefault(
+                            key, {})[method] = evaluate_degree(mt, test_of[tgt].jittered(st.seed + 7))["accuracy"]
                     if method == "mfmm" and out is not None:
                         from .model_store import read_metadata
 
@@ -620,7 +633,8 @@ def run_degree_experiments(
                         save_torch_model(out / f"stage3_{defect}_{src}_to_{tgt}.pt", mt, meta)
                     save()
                 # AdaBN alone (no training): isolates what the target BatchNorm statistics give
-                row14["adabn_only"] = evaluate_degree(adapt_batchnorm(models4[defect, src], train_of[tgt].X),
+                row14["adabn_only"] = evaluate_degree(adapt_batchnorm(models4[defect, src],
+                                                                      train_of[tgt].jittered(st.seed + 1).X),
                                                       test_of[tgt])["accuracy"]
                 save()
     if "11" in tables:  # phase 3: one wheelset

@@ -48,6 +48,7 @@ __all__ = [
     "evaluate_accuracy",
     "plot_training_history",
     "adapt_batchnorm",
+    "crop_inputs",
 ]
 
 
@@ -160,6 +161,14 @@ def evaluate_accuracy(model: nn.Module, X: Any, y: Any, batch_size: int = 256,
     return float((pred == yy).mean())
 
 
+def crop_inputs(X: Tensor, offsets: Any, length: int) -> Tensor:
+    """``X[i, ..., offsets[i]:offsets[i] + length]`` for every sample of ``X (N, ..., L)``."""
+    k = torch.as_tensor(np.asarray(offsets), dtype=torch.long)
+    idx = k[:, None] + torch.arange(length)[None, :]
+    shape = (X.shape[0],) + (1,) * (X.dim() - 2) + (length,)
+    return X.gather(-1, idx.reshape(shape).expand(*X.shape[:-1], length))
+
+
 def _save_checkpoint(path: Path, model: nn.Module, epoch: int, history: dict[str, list[float]],
                      optimizer: torch.optim.Optimizer | None = None) -> None:
     payload: dict[str, Any] = {
@@ -194,6 +203,7 @@ def fit_degree_model(
     num_threads: int | None = None,
     stop_at_train_accuracy: float | None = None,
     select_on: str = "val_loss",
+    crop_length: int | None = None,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 degree network.
 
@@ -233,6 +243,12 @@ def fit_degree_model(
         grows confident on its few wrong runs while the accuracy still improves). The learning
         rate schedule follows the validation loss either way. Without a validation split both
         use the training loss.
+    crop_length : int, optional
+        Train on crops of this many samples of inputs built with margins
+        (:attr:`~rail_detect.degree_data.DegreeSpanConfig.start_jitter_m`): each training sample
+        is cut at a start drawn uniformly over ``L - crop_length + 1`` offsets every epoch, each
+        validation sample at one start drawn once (``seed``), so the best epoch is the one that
+        reads shifted spans best. Default: the whole inputs.
 
     Returns
     -------
@@ -251,6 +267,10 @@ def fit_degree_model(
         raise ValueError("epochs, batch_size and patience must be >= 1")
     if select_on not in ("val_loss", "val_accuracy"):
         raise ValueError(f"select_on must be 'val_loss' or 'val_accuracy'; got {select_on!r}")
+    full = Xt.shape[-1]
+    crop = full if crop_length is None else int(crop_length)
+    if not 1 <= crop <= full:
+        raise ValueError(f"crop_length must be in 1..{full} (the input length); got {crop_length!r}")
     dev = resolve_device(device)
     train_idx, val_idx = stratified_split(ya, val_fraction, seed)
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
@@ -262,14 +282,18 @@ def fit_degree_model(
         if model is None:
             model = MultiWheelsetResNet1d(num_classes, n_wheelsets=Xt.shape[1], in_channels=Xt.shape[2],
                                           **(model_kwargs or {}))
+        spare = full - crop
+        centre = Xt[..., spare // 2:spare // 2 + crop]
         if hasattr(model, "set_input_scale"):
-            model.set_input_scale(channel_rms(Xt[train_idx]))
+            model.set_input_scale(channel_rms(centre[train_idx]))
         model = model.to(dev)
         opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(2, patience // 2))
         rng = np.random.default_rng(seed + 1)
         Xtr, ytr = Xt[train_idx], yt[train_idx]
         Xva, yva = Xt[val_idx], yt[val_idx]
+        if spare:
+            Xva = crop_inputs(Xva, np.random.default_rng(seed + 2).integers(0, spare + 1, len(val_idx)), crop)
         hist: dict[str, list[float]] = {k: [] for k in
                                         ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "time_s")}
         best_loss, best_acc, best_epoch, best_state, bad = math.inf, -1.0, 0, None, 0
@@ -284,7 +308,10 @@ def fit_degree_model(
                 bi = perm[i:i + batch_size]
                 if len(bi) < 2 and len(perm) > 1:  # BatchNorm needs >= 2 samples
                     continue
-                xb, yb = Xtr[bi].to(dev), ytr[bi].to(dev)
+                xb, yb = Xtr[bi], ytr[bi].to(dev)
+                if spare:
+                    xb = crop_inputs(xb, rng.integers(0, spare + 1, len(bi)), crop)
+                xb = xb.to(dev)
                 logits = model(xb)
                 loss = F.cross_entropy(logits, yb)
                 opt.zero_grad(set_to_none=True)
@@ -323,7 +350,7 @@ def fit_degree_model(
                 bar.set_postfix(loss=f"{train_loss:.3f}", acc=f"{train_acc:.3f}", val_acc=f"{val_acc:.3f}")
             if stop_at_train_accuracy is not None:
                 # judged in eval mode (running BN statistics), i.e. as the model will be used
-                fit_acc = _evaluate(model, Xtr, ytr, dev, 2 * batch_size)[1]
+                fit_acc = _evaluate(model, centre[train_idx], ytr, dev, 2 * batch_size)[1]
                 hist.setdefault("train_eval_acc", []).append(fit_acc)
                 if fit_acc >= stop_at_train_accuracy:
                     best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}

@@ -35,6 +35,11 @@ def add_parser(stages: Any) -> None:
 def _span_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--span-length", type=float, default=12.0, help="track per input, m (default 12)")
     p.add_argument("--samples", type=int, default=1024, help="samples per input along the span (default 1024)")
+    p.add_argument("--span-before", type=float, default=1.0,
+                   help="track ahead of the defect start in the span, m (default 1)")
+    p.add_argument("--start-jitter", type=float, default=0.0, metavar="M",
+                   help="train for a span start off by up to +-M m, as the stage-1 span start is (default 0; "
+                        "--span-before must leave room for it)")
     p.add_argument("--sampling-hz", type=float, default=None,
                    help="decimate the dataset to this rate first (5000, 2500; default: the dataset's)")
     p.add_argument("--noise-percent", type=float, default=2.0,
@@ -161,6 +166,7 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
 
     try:
         span = DegreeSpanConfig(span_length_m=args.span_length, samples=args.samples, sampling_hz=args.sampling_hz,
+                                span_before_m=args.span_before, start_jitter_m=args.start_jitter,
                                 noise_percent=args.noise_percent,
                                 measured_minus_reference=args.measured_minus_reference,
                                 log_amplitude_mps2=args.log_amplitude,
@@ -181,7 +187,9 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
     ckpt = Path(args.checkpoint_dir) if args.checkpoint_dir else out.with_name(out.name + ".ckpt")
     train, test = data.subset(tr), data.subset(te)
     print(f"stage 2 {args.defect} on {vehicle}: {len(train)} training runs, {len(test)} held-out runs "
-          f"(speeds {args.test_speeds} km/h), input {data.input_shape} at {data.fs_hz:g} Hz")
+          f"(speeds {args.test_speeds} km/h), input {data.input_shape} at {data.fs_hz:g} Hz"
+          + (f" with {data.margin} samples of margin each side (start jitter {span.start_jitter_m:g} m)"
+             if data.margin else ""))
     model, hist = train_degree(train, settings=st, checkpoint_dir=ckpt, progress=not args.no_progress)
     met = evaluate_degree(model, test)
     best, val = best_epoch_and_val_accuracy(hist)
@@ -284,6 +292,9 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --degree-models: every run, not only those at --degree-test-speeds")
     p.add_argument("--degree-group-by", default=None, metavar="FIELD",
                    help="with --degree-models: also per value of this defect field (e.g. rail, wavelength_m)")
+    p.add_argument("--degree-start-jitter", type=float, default=0.0, metavar="M",
+                   help="with --degree-models: read each run with its span start drawn within +-M m of the exact "
+                        "one, as a stage-1 span start gives it (default 0: exact)")
 
 
 def evaluate_degree(args: argparse.Namespace) -> int | str:
@@ -342,7 +353,8 @@ def _evaluate_saved_models(args: argparse.Namespace, out: Path) -> int | str:
                                      None if args.degree_all_speeds else args.degree_test_speeds,
                                      progress=not getattr(args, "no_progress", False),
                                      group_by=getattr(args, "degree_group_by", None),
-                                     defects=args.degree_defects)
+                                     defects=args.degree_defects,
+                                     start_jitter_m=getattr(args, "degree_start_jitter", 0.0))
     except (ValueError, FileNotFoundError, ModelFileError) as exc:
         return f"railmon evaluate: {exc}"
     md = write_degree_model_report(res, out)
