@@ -9,6 +9,15 @@ span, and returns the report updated (same ``defect_id``) with the degree, its u
 that produced it (``resnet``, or ``transfer`` when the vehicle type differs from the stage-2
 model's) and the model version. The stage-1 type confidence stays in ``confidence``; the degree
 model's class probability goes into the evidence as ``degree_confidence``.
+
+Where the defect starts
+-----------------------
+A fastener or CA report spans whole support windows (5 m by default, on a fixed mileage grid),
+so the defect starts anywhere in the first window of its span, not at the span start. A degree
+model trained for that (its span's ``start_jitter_m`` > 0) is given the middle of the first
+window as the defect start, which puts the true start within half a window of it; a model
+trained on exact starts gets the span start. Corrugation spans are located to centimetres and
+are always taken as they are.
 """
 from __future__ import annotations
 
@@ -19,12 +28,15 @@ from typing import Any
 from rail_msgs_py.codecs import AccelerationBlock, Defect
 
 DEGREE_TYPES = ('rail_corrugation', 'fastener_looseness', 'ca_mortar_disengagement')
+#: Defect types whose stage-1 span is cut from the support windows (start known to a window).
+WINDOWED_TYPES = ('fastener_looseness', 'ca_mortar_disengagement')
 
 
 @dataclass
 class _Pending:
     report: Defect
     span: tuple[float, float]
+    defect_start_m: float
 
 
 class DegreeAttacher:
@@ -40,12 +52,19 @@ class DegreeAttacher:
         Track (reference-point mileage) kept in the buffer, m. Stage-1 reports arrive after the
         features node and the wheelset fusion have seen the span, so the buffer must outlast
         that latency (1.5 km is about 6 MB at 300 km/h and 10 kHz).
+    window_length_m : float
+        Length of the stage-1 support windows, m (the detector's ``window_length_m``): see
+        "Where the defect starts".
     """
 
-    def __init__(self, estimator: Any, reference: Any | None, buffer_m: float = 1500.0) -> None:
+    def __init__(self, estimator: Any, reference: Any | None, buffer_m: float = 1500.0,
+                 window_length_m: float = 5.0) -> None:
+        if not window_length_m > 0:
+            raise ValueError(f"window_length_m must be > 0 m; got {window_length_m!r}")
         self.estimator = estimator
         self.reference = reference
         self.buffer_m = float(buffer_m)
+        self.window_length_m = float(window_length_m)
         self.blocks: deque[AccelerationBlock] = deque()
         self.pending: dict[str, _Pending] = {}
         self.estimates: dict[str, Any] = {}
@@ -70,18 +89,26 @@ class DegreeAttacher:
         if known is not None:
             return self._with_degree(report, known)
         try:
-            span = self.estimator.span_of(report.defect_type, report.mileage_start_m,
-                                          report.vehicle_type)
+            start = self.defect_start_m(report)
+            span = self.estimator.span_of(report.defect_type, start, report.vehicle_type)
         except ValueError as exc:  # no model for this defect type
             self.last_error = str(exc)
             return report
-        self.pending[report.defect_id] = _Pending(report, span)
+        self.pending[report.defect_id] = _Pending(report, span, start)
         # the blocks may all be here already (a report that comes after the train has passed,
         # an offline run): then no later block would trigger the estimate
         for done in self._ready():
             if done.defect_id == report.defect_id:
                 return done
         return report
+
+    def defect_start_m(self, report: Defect) -> float:
+        """Defect start the degree model is given for a report, m (see "Where the defect starts")."""
+        start = float(report.mileage_start_m)
+        if report.defect_type in WINDOWED_TYPES and \
+                self.estimator.start_jitter_of(report.defect_type, report.vehicle_type) > 0:
+            start += 0.5 * self.window_length_m
+        return start
 
     def _covered(self, span: tuple[float, float]) -> bool:
         if not self.blocks:
@@ -104,7 +131,7 @@ class DegreeAttacher:
                 continue
             del self.pending[key]
             try:
-                est = self.estimator.estimate(p.report.defect_type, p.report.mileage_start_m,
+                est = self.estimator.estimate(p.report.defect_type, p.defect_start_m,
                                               list(self.blocks), self.reference,
                                               vehicle_type=p.report.vehicle_type or None)
             except ValueError as exc:

@@ -197,6 +197,11 @@ class DegreeEstimator:
         start = float(defect_start_m) - self._before(m)
         return start, start + float(m.metadata.span_length_m)
 
+    def start_jitter_of(self, defect: str, vehicle_type: str) -> float:
+        """Start uncertainty (m) the chosen model was trained for (its span's ``start_jitter_m``)."""
+        m, _, _ = self.select(defect, vehicle_type)
+        return float(m.metadata.extra.get("span", {}).get("start_jitter_m", 0.0))
+
     def _before(self, m: DegreeModel) -> float:
         if self.span_before_m is not None:
             return self.span_before_m

@@ -135,7 +135,8 @@ class DetectorNode(Node):
             self.get_logger().warning('no reference_bag: defect degrees are not estimated')
         self.get_logger().info(f'{len(estimator.models)} degree models')
         return DegreeAttacher(estimator, reference,
-                              float(self.get_parameter('degree_buffer_m').value))
+                              float(self.get_parameter('degree_buffer_m').value),
+                              window_length_m=float(self.get_parameter('window_length_m').value))
 
     @staticmethod
     def _expected_feature_config(win: float, hop: float, cwin: float, chop: float
