@@ -105,3 +105,30 @@ def test_the_shipped_corrugation_models_read_the_depth_of_a_short_and_a_long_cor
     updated = [r for b in blocks for r in att.on_block(b)]
     assert len(updated) == 1 and att.failures == 0, att.last_error
     assert updated[0].degree_unit == 'mm' and updated[0].degree == pytest.approx(0.08, abs=0.0101)
+
+
+@pytest.mark.parametrize('defect, true_start_m, degree, tolerance', [
+    ({'type': 'ca_mortar_disengagement', 'length_m': 3.25}, 61.6, 3.25, 0.33),
+    ({'type': 'fastener_looseness', 'count': 6, 'rail': 'both'}, 63.2, 6, 1.0)])
+def test_a_support_defect_is_read_from_the_middle_of_its_first_window(defect, true_start_m, degree, tolerance):
+    """Stage 1 reports a fastener group or a CA void from the start of the first 5 m support window
+    that saw it ([60, 65) here), not from where the defect starts. The shipped models are trained
+    for a start within 2.5 m of the one given, the middle of that window, and read the degree
+    within one class (models trained on exact starts read 15-23 % of such spans right)."""
+    scen = parse_scenario({**SCENARIO, 'seed': 6, 'defects': [{**defect, 'start_m': true_start_m}]})
+    blocks = [b.block for b in stream_scenario(scen, 0.1)]
+    ref = TrackReference.from_blocks(b.block for b in stream_scenario(healthy_twin(scen), 0.1))
+    att = DegreeAttacher(DegreeEstimator.from_directory(None), ref, window_length_m=5.0)
+    report = Defect(defect_type=defect['type'], severity_level=1, mileage_start_m=60.0, mileage_end_m=70.0,
+                    confidence=0.9, stage='svm', defect_id='d-1', vehicle_type='CRH3')
+    assert att.defect_start_m(report) == 62.5
+    corrugation = Defect(defect_type='rail_corrugation', severity_level=1, mileage_start_m=60.0,
+                         mileage_end_m=80.0, confidence=0.9, stage='svm', defect_id='c-1', vehicle_type='CRH3')
+    assert att.defect_start_m(corrugation) == 60.0  # corrugation spans are located to centimetres
+    for b in blocks:
+        att.on_block(b)
+    d = att.on_report(report)
+    assert att.failures == 0, att.last_error
+    assert d.degree == pytest.approx(degree, abs=tolerance)
+    with pytest.raises(ValueError, match="window_length_m"):
+        DegreeAttacher(DegreeEstimator.from_directory(None), ref, window_length_m=0.0)

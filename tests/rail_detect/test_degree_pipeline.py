@@ -155,6 +155,28 @@ def test_results_run_apart_merge_cell_by_cell_and_the_report_names_each_defects_
     assert "Datasets `data/large`, `data/medium`" in text
     assert "| Rail corrugation (depth) | `data/medium` | 512 samples over 12.0 m; gain_normalise |" in text
     assert "| CA mortar disengagement (length) | `data/large` | 512 samples over 12.0 m; raw |" in text
+    assert "span start off" not in text  # no run read shifted starts
+
+
+def test_the_report_gives_the_tables_again_for_shifted_span_starts(tmp_path):
+    from rail_detect.degree_pipeline import merge_results
+
+    span = {"samples": 555, "span_length_m": 13.0, "span_before_m": 3.4, "start_jitter_m": 2.5}
+    ca = {"setup": {"per_defect": {"ca_void": {"dataset": "data/ca", "span": span, "settings": {}}}},
+          "table11": {"ca_void": {"CRH3": {"4 wheelsets": 0.9}, "CRH2": {"4 wheelsets": 0.8}}},
+          "table14": {"ca_void": {"CRH3->CRH2": {"none": 0.6, "mfmm": 0.7}}},
+          "jittered": {"table11": {"ca_void": {"CRH3": 0.85, "CRH2": 0.75}},
+                       "table14": {"ca_void": {"CRH3->CRH2": {"none": 0.5}}}}}
+    later = {"jittered": {"table14": {"ca_void": {"CRH3->CRH2": {"mfmm": 0.65}}}}}
+    corr = {"setup": {"per_defect": {"corrugation": {"dataset": "data/c", "span": {"samples": 512}, "settings": {}}}},
+            "table11": {"corrugation": {"CRH3": {"4 wheelsets": 0.99}}}}
+    res = merge_results(ca, later, corr)
+    assert res["jittered"]["table14"]["ca_void"]["CRH3->CRH2"] == {"none": 0.5, "mfmm": 0.65}
+    text = write_degree_report(res, tmp_path).read_text()
+    assert "555 samples over 13.0 m from 3.4 m ahead, trained for a start off by up to +-2.5 m" in text
+    assert "| CA mortar disengagement (length) | +-2.5 m | 4 wheelsets / proposed | 85.00% | 75.00% | - | - |" in text
+    assert "| CA mortar disengagement (length) | +-2.5 m | MFMM | - | - | 65.00% | - |" in text
+    assert "| Rail corrugation (depth) | +-" not in text  # read at exact starts only
 
 
 PAIR = {

@@ -476,6 +476,14 @@ def merge_results(*results: dict[str, Any]) -> dict[str, Any]:
                         row.setdefault(k2, {}).update(v2)
                     else:
                         row[k2] = v2
+        for table, rows in (r.get("jittered") or {}).items():  # the same tables, starts off
+            for d, v in rows.items():
+                row = out.setdefault("jittered", {}).setdefault(table, {}).setdefault(d, {})
+                for k2, v2 in v.items():
+                    if isinstance(v2, dict):
+                        row.setdefault(k2, {}).update(v2)
+                    else:
+                        row[k2] = v2
         setup = r.get("setup", {})
         counts = {**out["setup"].get("counts", {}), **setup.get("counts", {})}
         wall = out["setup"].get("wall_s", 0.0) + setup.get("wall_s", 0.0)

@@ -146,6 +146,33 @@ def plot_confusion(confusion: Any, defect: str, title: str, path: str | Path) ->
     return out
 
 
+def _jittered_section(results: Mapping[str, Any], defects: list[str], vehicles: list[str], dirs: list[str],
+                      per_defect: Mapping[str, Any]) -> list[str]:
+    """Tables 11 and 14 again with the span start off by up to ``start_jitter_m`` (models trained for it)."""
+    jit = results.get("jittered") or {}
+    rows = [d for d in defects if d in jit.get("table11", {}) or d in jit.get("table14", {})]
+    if not rows:
+        return []
+    lines = ["", "## The span start off, as stage 1 gives it (ours, extra)", "",
+             "The same held-out runs, each read from a start drawn uniformly within the model's "
+             "`start_jitter_m` of the exact one (a stage-1 fastener or CA span starts at a 5 m window "
+             "boundary, not at the defect). The tables above read the exact start.", "",
+             "| Defect | start off by up to | Input / method | " + " | ".join(vehicles + dirs) + " |",
+             "|---|---|---|" + "---|" * (len(vehicles) + len(dirs))]
+    for d in rows:
+        j = (per_defect.get(d, {}).get("span") or {}).get("start_jitter_m")
+        off = f"+-{j:g} m" if j else "?"
+        t11 = [_pct(_get(jit, "table11", d, v)) for v in vehicles]
+        lines.append(f"| {DEFECT_TITLES[d]} | {off} | 4 wheelsets / proposed | " + " | ".join(t11 + ["-"] * len(dirs)) + " |")
+        for m, name in _METHOD_NAMES.items():
+            vals = [_get(jit, "table14", d, k, m) for k in dirs]
+            if all(v is None for v in vals):
+                continue
+            lines.append(f"| {DEFECT_TITLES[d]} | {off} | {name} | " + " | ".join(["-"] * len(vehicles)
+                                                                            + [_pct(v) for v in vals]) + " |")
+    return lines
+
+
 def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | Path) -> Path:
     """Write ``degree_report.md`` (Tables 11-14, Fig. 14), the PNGs and the results JSON; returns the .md path."""
     if isinstance(results, (str, Path)):
@@ -188,7 +215,9 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
             opts = [k for k in ("measured_minus_reference", "reference_rms_normalise", "gain_normalise") if sp.get(k)]
             if sp.get("log_amplitude_mps2"):
                 opts.append(f"log_amplitude_mps2={sp['log_amplitude_mps2']}")
-            inp = f"{sp.get('samples')} samples over {sp.get('span_length_m')} m; " + (", ".join(opts) or "raw")
+            jit = (f" from {sp.get('span_before_m')} m ahead, trained for a start off by up to "
+                   f"+-{sp['start_jitter_m']:g} m" if sp.get("start_jitter_m") else "")
+            inp = f"{sp.get('samples')} samples over {sp.get('span_length_m')} m{jit}; " + (", ".join(opts) or "raw")
             lines.append(f"| {DEFECT_TITLES.get(d, d)} | {_dirs(str(v.get('dataset')))} | {inp} | {network(v.get('settings') or {})} |")
         lines.append("")
     elif setup.get("settings"):
@@ -266,6 +295,7 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
             png = plot_confusion(met["confusion"], d, f"{DEFECT_TITLES[d]}, {v}: accuracy "
                                  f"{100 * met['accuracy']:.1f}%", out / f"confusion_{d}_{v}.png")
             images.append(f"![{d} {v}]({png.name})")
+    lines += _jittered_section(results, defects, vehicles, dirs, per_defect)
     lines += [""] + images
     if "wall_s" in setup:
         lines += ["", f"Wall time of the experiments: {setup['wall_s'] / 60:.1f} min."]
