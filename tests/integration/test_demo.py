@@ -74,6 +74,9 @@ def test_demo_reports_match_the_ground_truth(demo):
     # ... and the detector keeps the whole run for the degree models (the reports come late)
     overrides = yaml.safe_load((bag.parent / 'demo_logs' / 'demo_parameters.yaml').read_text())
     assert overrides['detector']['ros__parameters']['degree_buffer_m'] >= SCENARIO['track']['length_m']
+    # ... and queues every feature record of the run (about 2 per metre), so no window is lost
+    assert overrides['detector']['ros__parameters']['input_queue_depth'] >= 2 * SCENARIO['track']['length_m']
+    assert 'feature window(s) missing' not in out, out
     assert 'blocks dropped' not in out, out
 
 

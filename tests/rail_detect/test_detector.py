@@ -269,3 +269,20 @@ def test_the_depth_estimate_uses_the_gain_of_the_running_vehicle_type(models):
         recs = [dataclasses.replace(r, vehicle_type=vehicle) for r in pass_over({1: 3}, 'fea1', 2, 20.0, rng)]
         run(det, recs)
         assert seen and all(g is expected for g in seen), vehicle
+
+
+def test_feature_windows_lost_on_the_way_are_counted(models):
+    """A wheelset's windows come one after the other on the grid: a hole is records lost (a full
+    subscription queue), which the node reports in its diagnostics."""
+    rng = np.random.default_rng(12)
+    recs = pass_over({}, 'fea2', 12, 5.0, rng) + pass_over({}, 'fea1', 4, 20.0, rng)
+    det = StreamingDetector(models)
+    run(det, recs)
+    assert det.windows_missing == 0
+    lost = [r for r in recs if not (r.wheelset == 2 and r.feature_set == 'fea2'
+                                    and r.mileage_start_m in (1025.0, 1030.0))]
+    lost = [r for r in lost if not (r.wheelset == 4 and r.feature_set == 'fea1' and r.mileage_start_m == 1020.0)]
+    det = StreamingDetector(models)
+    run(det, lost)
+    assert det.windows_missing == 3
+    assert 'fea1 window(s) of wheelset 4 missing before 1040.0 m' in det.last_error

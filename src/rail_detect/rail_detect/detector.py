@@ -198,9 +198,27 @@ class StreamingDetector:
         self.status = {k: ClassStatus() for k in DEFECT_CLASSES}
         self.windows_seen = {'fea1': 0, 'fea2': 0, 'indices': 0, 'wheel': 0}
         self.windows_rejected = 0
+        self.windows_missing = 0  # holes in a wheelset's window grid (records lost upstream)
+        self._last_window: dict[tuple[str, int], float] = {}
         self.last_error = ''
 
     # -- inputs --------------------------------------------------------------------------
+    def _check_grid(self, fs: str, vec: TrackFeatureVector) -> None:
+        """Count the windows missing before this one on its wheelset's grid: each feature set
+        arrives window after window per wheelset, so a hole is records lost on the way (a full
+        subscription queue, a features node that dropped blocks)."""
+        hop = self.config.corrugation_hop_m if fs == 'fea1' else self.config.support_hop_m
+        key = (fs, int(vec.wheelset))
+        last = self._last_window.get(key)
+        start = float(vec.mileage_start_m)
+        if last is not None and start > last + 1.5 * hop:
+            n = int(round((start - last) / hop)) - 1
+            self.windows_missing += n
+            self.last_error = (f'{n} {fs} window(s) of wheelset {vec.wheelset} missing before '
+                               f'{start:.1f} m')
+        if last is None or start > last:
+            self._last_window[key] = start
+
     def on_track_features(self, vec: TrackFeatureVector) -> list[Defect]:
         """Consume one window record; returns the reports (new or updated) it causes."""
         self._note(vec.stamp_ns, vec.mileage_end_m, vec.vehicle_id, vec.vehicle_type)
@@ -210,6 +228,7 @@ class StreamingDetector:
         if fs not in ('fea1', 'fea2', 'indices'):
             return []
         self.windows_seen[fs] += 1
+        self._check_grid(fs, vec)
         if fs == 'indices':
             return self._on_indices(vec)
         clf, names = ((self.models.classifier1, 'fea1') if fs == 'fea1'

@@ -27,6 +27,11 @@ degree_buffer_m : float
 degree_stage2_vehicles : str
     Comma-separated vehicle types whose stage-2 (labelled) models are used; other vehicle
     types get their stage-3 (MFMM-adapted) model. '' = every shipped stage-2 model.
+input_queue_depth : int
+    History depth of the input subscriptions (default 200, ``rail_msgs_py.qos.DATA_DEPTH``):
+    records that arrive while the node is busy wait there, and beyond it the oldest are lost.
+    Holes this leaves in a wheelset's window grid are counted in the ``input`` diagnostics. An
+    offline run (``railmon demo --rate 0``) sets it to the whole run.
 
 Subscribes ``/rail/features/track`` (TrackFeatures), ``/rail/features/wheel_revolution``
 (WheelRevolutionFeatures) and, for the degree models, ``/rail/axlebox/acceleration``; publishes ``/rail/defects`` (DefectReport, reliable + transient
@@ -75,6 +80,7 @@ class DetectorNode(Node):
         self.declare_parameter('reference_bag', '')
         self.declare_parameter('degree_buffer_m', 1500.0)
         self.declare_parameter('degree_stage2_vehicles', '')
+        self.declare_parameter('input_queue_depth', qos.DATA_DEPTH)
         from rail_detect.detector import DetectorConfig, StreamingDetector
         from rail_detect.stage1_model import Stage1Models, default_model_dir
 
@@ -95,15 +101,21 @@ class DetectorNode(Node):
         self.degrees = self._degree_attacher()
         if self.degrees is not None:  # the running vehicle's gain for stage 1's depth estimate
             self.detector.corrugation_gains = self.degrees.estimator.corrugation_gains()
+        depth = int(self.get_parameter('input_queue_depth').value)
+        if depth < 1:
+            raise ValueError(f"parameter 'input_queue_depth': must be >= 1, got {depth}")
+        self.input_queue_depth = depth
+        from dataclasses import replace
+        data_qos = replace(qos.DATA, depth=depth).to_rclpy()
         self.pub = self.create_publisher(DefectReport, topics.DEFECTS, qos.LATCHED.to_rclpy())
         self.create_subscription(TrackFeatures, topics.TRACK_FEATURES, self._on_track,
-                                 qos.DATA.to_rclpy())
+                                 data_qos)
         self.create_subscription(WheelRevolutionFeatures, topics.WHEEL_REVOLUTION_FEATURES,
-                                 self._on_wheel, qos.DATA.to_rclpy())
+                                 self._on_wheel, data_qos)
         if self.degrees is not None:
             from rail_msgs.msg import AxleBoxAcceleration
             self.create_subscription(AxleBoxAcceleration, topics.ACCELERATION, self._on_block,
-                                     qos.DATA.to_rclpy())
+                                     data_qos)
         self.published = 0
         self.bad_messages = 0
         self.updater = diag.Updater(self, hardware_id=f'rail_detect {self.models.version}')
@@ -231,12 +243,17 @@ class DetectorNode(Node):
         if det.windows_rejected or self.bad_messages:
             status.summary(diag.WARN, f'{det.windows_rejected + self.bad_messages} input(s) '
                                       f'refused; last: {det.last_error}')
+        elif det.windows_missing:
+            status.summary(diag.WARN, f'{det.windows_missing} feature window(s) missing (lost '
+                                      'upstream or beyond input_queue_depth '
+                                      f'{self.input_queue_depth}); last: {det.last_error}')
         elif not any(det.windows_seen.values()):
             status.summary(diag.OK, 'waiting for features')
         else:
             status.summary(diag.OK, 'detecting')
         for k, v in det.windows_seen.items():
             status.add(f'{k}_records', v)
+        status.add('windows_missing', det.windows_missing)
         status.add('reports_published', self.published)
         status.add('latest_mileage_m', '' if math.isnan(det.latest_mileage_m)
                    else f'{det.latest_mileage_m:.1f}')

@@ -27,6 +27,7 @@ from typing import Any
 import yaml
 
 from rail_bringup.graph import Graph, NodeSpec, missing_executables, wait_until
+from rail_msgs_py.qos import DATA_DEPTH
 
 NODE_PACKAGES = (('rail_sim', 'simulator'), ('rail_features', 'features'),
                  ('rail_detect', 'detector'))
@@ -164,8 +165,12 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     # for the features node, which on a loaded machine can fall the whole run behind: the
     # detector then keeps the whole run for the degree models instead of its on-board 1500 m.
     degree_buffer_m = None
+    input_queue_depth = None
     if args.rate == 0:
         degree_buffer_m = scen.length_m + 100.0
+        # ... and the feature records can come faster than it takes them (about 2 per metre of
+        # track: 3 feature sets on 4 wheelsets' 5 m and 20 m grids), so it queues the whole run
+        input_queue_depth = max(DATA_DEPTH, int(math.ceil(4.0 * scen.length_m)) + 100)
         try:
             queue_size = max(50, run_blocks(scen, _simulator_chunk_s(params)) + 10)
         except (ValueError, TypeError, AttributeError, yaml.YAMLError) as exc:
@@ -205,8 +210,8 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
           f'{format_mileage(scen.start_mileage_m)}')
     if queue_size is not None:
         print(f'railmon demo: --rate 0: the features node queues up to {queue_size} blocks (the '
-              f'whole run) and the detector keeps {degree_buffer_m:g} m of accelerations for the '
-              'degree models, so none is dropped')
+              f'whole run), the detector up to {input_queue_depth} feature records, and it keeps '
+              f'{degree_buffer_m:g} m of accelerations for the degree models, so none is dropped')
     rclpy.init()
     node = rclpy.create_node('railmon_demo')
     reports: dict[str, Any] = {}
@@ -259,6 +264,8 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         detector = {'reference_bag': str(Path(reference).resolve())}
         if degree_buffer_m is not None:
             detector['degree_buffer_m'] = degree_buffer_m
+        if input_queue_depth is not None:
+            detector['input_queue_depth'] = input_queue_depth
         overrides.write_text(yaml.safe_dump({
             'features': {'ros__parameters': features},
             'detector': {'ros__parameters': detector}}))
