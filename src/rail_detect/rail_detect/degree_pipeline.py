@@ -467,23 +467,20 @@ def merge_results(*results: dict[str, Any]) -> dict[str, Any]:
     winning; ``setup.per_defect`` keeps each defect's dataset, input and training settings."""
     out: dict[str, Any] = {"table11": {}, "table12": {}, "table13": {}, "table14": {}, "confusion": {}, "setup": {}}
     per_defect: dict[str, Any] = {}
+    def merge_table(dst: dict[str, Any], src: dict[str, Any], cells: bool = True) -> None:
+        for d, v in src.items():
+            row = dst.setdefault(d, {})
+            for k2, v2 in v.items():
+                if isinstance(v2, dict) and cells:
+                    row.setdefault(k2, {}).update(v2)
+                else:
+                    row[k2] = v2
+
     for r in results:
         for key in ("table11", "table12", "table13", "table14", "confusion"):
-            for d, v in r.get(key, {}).items():
-                row = out[key].setdefault(d, {})
-                for k2, v2 in v.items():
-                    if isinstance(v2, dict) and key != "confusion":
-                        row.setdefault(k2, {}).update(v2)
-                    else:
-                        row[k2] = v2
+            merge_table(out[key], r.get(key, {}), cells=key != "confusion")
         for table, rows in (r.get("jittered") or {}).items():  # the same tables, starts off
-            for d, v in rows.items():
-                row = out.setdefault("jittered", {}).setdefault(table, {}).setdefault(d, {})
-                for k2, v2 in v.items():
-                    if isinstance(v2, dict):
-                        row.setdefault(k2, {}).update(v2)
-                    else:
-                        row[k2] = v2
+            merge_table(out.setdefault("jittered", {}).setdefault(table, {}), rows)
         setup = r.get("setup", {})
         counts = {**out["setup"].get("counts", {}), **setup.get("counts", {})}
         wall = out["setup"].get("wall_s", 0.0) + setup.get("wall_s", 0.0)
