@@ -280,3 +280,30 @@ def test_jittered_crops_are_seeded_and_stay_inside_the_margins(tiny_dataset):
     for i, k in enumerate(ks):
         assert np.array_equal(cut.X[i], d.X[i, ..., k:k + 512])
     assert d.subset(np.array([True, False])).margin == d.margin
+
+
+def test_rms_normalised_crops_read_as_the_node_normalises_the_span(tiny_dataset):
+    """With reference_rms_normalise the inputs are normalised over span + margins; a crop is the
+    span the node reads only once it is normalised by its own reference RMS."""
+    cfg = replace(JITTER, measured_minus_reference=True, reference_rms_normalise=True)
+    raw = build_degree_data(tiny_dataset, "ca_void", replace(cfg, reference_rms_normalise=False), progress=False)
+    d = build_degree_data(tiny_dataset, "ca_void", cfg, progress=False)
+    ks = np.array([0, 2 * d.margin])
+    cut = d.crops(ks)
+    for i, k in enumerate(ks):
+        span = raw.X[i, ..., k:k + 512].astype(np.float64)
+        expected = span.copy()
+        expected[:, 1:5] /= np.sqrt(np.mean(span[:, 1:3] ** 2))  # the formula, over wheelsets, channels, samples
+        np.testing.assert_allclose(cut.X[i], expected, rtol=1e-5, atol=1e-6)
+        # the margin-normalised slice differs by the ratio of the two RMS values
+        ref = span[:, 1:3]
+        full = raw.X[i, :, 1:3].astype(np.float64)
+        ratio = np.sqrt(np.mean(ref ** 2) / np.mean(full ** 2))
+        np.testing.assert_allclose(d.X[i, ..., k:k + 512], cut.X[i] * ratio, rtol=1e-4, atol=1e-6)
+    assert np.array_equal(d.centred().X[:, :, 0], raw.centred().X[:, :, 0])  # wavelength channel untouched
+
+
+def test_jitter_with_rms_normalise_refuses_a_log_amplitude():
+    with pytest.raises(ValueError, match="log_amplitude_mps2"):
+        DegreeSpanConfig(span_length_m=8.0, start_jitter_m=0.5, reference_rms_normalise=True,
+                         log_amplitude_mps2=0.1)

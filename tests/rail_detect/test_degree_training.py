@@ -215,3 +215,19 @@ def test_crop_inputs_cuts_each_sample_at_its_offset():
     X = torch.arange(2 * 3 * 10, dtype=torch.float32).reshape(2, 1, 3, 10)
     c = crop_inputs(X, [0, 3], 4)
     assert torch.equal(c[0], X[0, ..., 0:4]) and torch.equal(c[1], X[1, ..., 3:7])
+
+
+def test_crop_inputs_rms_normalise_matches_the_numpy_normalisation():
+    from rail_detect.degree_data import normalise_reference_rms
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(3, 4, 5, 40)).astype(np.float32) * np.array([1, 2, 3, 4, 5], np.float32)[:, None]
+    offs = [0, 5, 10]
+    c = crop_inputs(torch.as_tensor(X), offs, 30, rms_normalise=True).numpy()
+    for i, k in enumerate(offs):
+        expected = normalise_reference_rms(X[i, ..., k:k + 30].copy())
+        np.testing.assert_allclose(c[i], expected, rtol=1e-5)
+        np.testing.assert_array_equal(c[i, :, 0], X[i, :, 0, k:k + 30])  # wavelength channel untouched
+    assert np.sqrt(np.mean(c[:, :, 1:3].astype(np.float64) ** 2, axis=(1, 2, 3))) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="rms_normalise"):
+        crop_inputs(torch.zeros(2, 1, 3, 10), [0, 1], 4, rms_normalise=True)

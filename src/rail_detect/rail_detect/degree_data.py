@@ -160,6 +160,9 @@ class DegreeSpanConfig:
     def __post_init__(self) -> None:
         if not (math.isfinite(self.start_jitter_m) and 0 <= self.start_jitter_m <= 0.5 * self.span_length_m):
             raise ValueError(f"start_jitter_m must be in [0, span_length_m / 2] m; got {self.start_jitter_m!r}")
+        if self.start_jitter_m > 0 and self.reference_rms_normalise and self.log_amplitude_mps2 is not None:
+            raise ValueError("start_jitter_m > 0 with reference_rms_normalise needs log_amplitude_mps2 None "
+                             "(each crop is normalised again by its own reference RMS)")
         if self.start_jitter_m > 0 and self.alignment != "space":
             raise ValueError("start_jitter_m > 0 needs alignment 'space' (crops are whole samples of track)")
         if not self.span_length_m > 0 or self.span_before_m < 0:
@@ -251,7 +254,9 @@ class DegreeData:
 
     def crops(self, offsets: Any) -> "DegreeData":
         """The samples cut at per-sample starts ``offsets`` (int, shape (N,), in ``[0, 2 margin]``
-        samples; ``margin`` is the true span start), without margins."""
+        samples; ``margin`` is the true span start), without margins. With
+        ``config.reference_rms_normalise`` each cut is normalised again by its own reference RMS,
+        as the node normalises the span it reads."""
         k = np.asarray(offsets)
         if k.shape != (len(self),) or not np.issubdtype(k.dtype, np.integer):
             raise ValueError(f"offsets must be integers of shape ({len(self)},); got {k.dtype} {k.shape}")
@@ -260,6 +265,9 @@ class DegreeData:
         n = self.X.shape[-1] - 2 * self.margin
         idx = k[:, None] + np.arange(n)[None, :]
         X = np.take_along_axis(self.X, idx[:, None, None, :], axis=-1)
+        if self.config.reference_rms_normalise and self.margin:
+            # normalised over span + margins; the node normalises the span it reads
+            normalise_reference_rms(X)
         return replace(self, X=X, margin=0)
 
     def centred(self) -> "DegreeData":
@@ -336,6 +344,18 @@ def gain_scale(gain: Any, speed_mps: Any, wavelength_m: Any) -> np.ndarray:
     return out.reshape(lam.shape)
 
 
+def normalise_reference_rms(x: np.ndarray) -> np.ndarray:
+    """Divide the four acceleration channels of each input by the RMS of its own reference
+    channels over all its wheelsets and samples, in place (:attr:`DegreeSpanConfig.reference_rms_normalise`).
+
+    ``x`` is one input ``(nw, 5, L)`` or a stack ``(N, nw, 5, L)``; returns ``x``.
+    """
+    ref = x[..., 1:3, :].astype(np.float64)
+    rms = np.sqrt((ref ** 2).mean(axis=(-3, -2, -1), keepdims=True))
+    x[..., 1:5, :] /= np.maximum(rms, 1e-12).astype(x.dtype)
+    return x
+
+
 def transform_input(x: np.ndarray, config: DegreeSpanConfig, *, gain: Any = None, speed_mps: Any = None,
                     wavelength_m: Any = None) -> np.ndarray:
     """Apply the optional input recombination / compression of ``config`` to ``(..., 5, L)`` inputs.
@@ -357,10 +377,7 @@ def transform_input(x: np.ndarray, config: DegreeSpanConfig, *, gain: Any = None
             raise ValueError(f"wavelength_m: shape {np.shape(wavelength_m)} does not match inputs {y.shape}")
         y[..., 1:5, :] *= scale[..., None, None].astype(np.float32)
     if config.reference_rms_normalise:
-        # x is one input (nw, 5, L) or a stack (N, nw, 5, L): RMS over wheelsets, channels, samples
-        ref = y[..., 1:3, :].astype(np.float64)
-        rms = np.sqrt((ref ** 2).mean(axis=(-3, -2, -1), keepdims=True))
-        y[..., 1:5, :] /= np.maximum(rms, 1e-12).astype(np.float32)
+        normalise_reference_rms(y)
     if config.log_amplitude_mps2 is not None:
         a = y[..., 1:5, :]
         y[..., 1:5, :] = np.sign(a) * np.log1p(np.abs(a) / config.log_amplitude_mps2)

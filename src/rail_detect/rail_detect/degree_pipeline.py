@@ -221,7 +221,7 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         model = build_model(architecture, train.defect, nw, st)
     return fit_degree_model(
         train.X[:, :nw], train.y, num_classes=degree_classes(train.defect).num_classes, model=model,
-        crop_length=train.X.shape[-1] - 2 * train.margin,
+        crop_length=train.X.shape[-1] - 2 * train.margin, crop_rms_normalise=train.config.reference_rms_normalise,
         val_fraction=st.val_fraction, epochs=st.epochs, batch_size=st.batch_size, lr=st.lr,
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
         checkpoint_dir=checkpoint_dir,

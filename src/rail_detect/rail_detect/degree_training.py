@@ -161,12 +161,25 @@ def evaluate_accuracy(model: nn.Module, X: Any, y: Any, batch_size: int = 256,
     return float((pred == yy).mean())
 
 
-def crop_inputs(X: Tensor, offsets: Any, length: int) -> Tensor:
-    """``X[i, ..., offsets[i]:offsets[i] + length]`` for every sample of ``X (N, ..., L)``."""
+def crop_inputs(X: Tensor, offsets: Any, length: int, rms_normalise: bool = False) -> Tensor:
+    """``X[i, ..., offsets[i]:offsets[i] + length]`` for every sample of ``X (N, ..., L)``.
+
+    ``rms_normalise``: divide the acceleration channels 1-4 of each crop of ``X (N, nw, 5, L)``
+    by the RMS of its reference channels 1-2 over its wheelsets and samples
+    (:func:`~rail_detect.degree_data.normalise_reference_rms`, the node's normalisation of the
+    span it reads).
+    """
     k = torch.as_tensor(np.asarray(offsets), dtype=torch.long)
     idx = k[:, None] + torch.arange(length)[None, :]
     shape = (X.shape[0],) + (1,) * (X.dim() - 2) + (length,)
-    return X.gather(-1, idx.reshape(shape).expand(*X.shape[:-1], length))
+    out = X.gather(-1, idx.reshape(shape).expand(*X.shape[:-1], length))
+    if rms_normalise:
+        if out.dim() != 4 or out.shape[2] < 5:
+            raise ValueError(f"rms_normalise needs inputs (N, nw, 5, L); got {tuple(X.shape)}")
+        rms = out[:, :, 1:3].double().pow(2).mean(dim=(1, 2, 3), keepdim=True).sqrt().clamp_min(1e-12)
+        out = out.clone()
+        out[:, :, 1:5] /= rms.to(out.dtype)
+    return out
 
 
 def _save_checkpoint(path: Path, model: nn.Module, epoch: int, history: dict[str, list[float]],
@@ -204,6 +217,7 @@ def fit_degree_model(
     stop_at_train_accuracy: float | None = None,
     select_on: str = "val_loss",
     crop_length: int | None = None,
+    crop_rms_normalise: bool = False,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 degree network.
 
@@ -249,6 +263,9 @@ def fit_degree_model(
         is cut at a start drawn uniformly over ``L - crop_length + 1`` offsets every epoch, each
         validation sample at one start drawn once (``seed``), so the best epoch is the one that
         reads shifted spans best. Default: the whole inputs.
+    crop_rms_normalise : bool, default False
+        Normalise each crop by its own reference RMS (``crop_inputs(rms_normalise=True)``), for
+        inputs built with :attr:`~rail_detect.degree_data.DegreeSpanConfig.reference_rms_normalise`.
 
     Returns
     -------
@@ -283,7 +300,7 @@ def fit_degree_model(
             model = MultiWheelsetResNet1d(num_classes, n_wheelsets=Xt.shape[1], in_channels=Xt.shape[2],
                                           **(model_kwargs or {}))
         spare = full - crop
-        centre = Xt[..., spare // 2:spare // 2 + crop]
+        centre = crop_inputs(Xt, np.full(n, spare // 2), crop, crop_rms_normalise and spare > 0)
         if hasattr(model, "set_input_scale"):
             model.set_input_scale(channel_rms(centre[train_idx]))
         model = model.to(dev)
@@ -293,7 +310,8 @@ def fit_degree_model(
         Xtr, ytr = Xt[train_idx], yt[train_idx]
         Xva, yva = Xt[val_idx], yt[val_idx]
         if spare:
-            Xva = crop_inputs(Xva, np.random.default_rng(seed + 2).integers(0, spare + 1, len(val_idx)), crop)
+            Xva = crop_inputs(Xva, np.random.default_rng(seed + 2).integers(0, spare + 1, len(val_idx)), crop,
+                              crop_rms_normalise)
         hist: dict[str, list[float]] = {k: [] for k in
                                         ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "time_s")}
         best_loss, best_acc, best_epoch, best_state, bad = math.inf, -1.0, 0, None, 0
@@ -310,7 +328,7 @@ def fit_degree_model(
                     continue
                 xb, yb = Xtr[bi], ytr[bi].to(dev)
                 if spare:
-                    xb = crop_inputs(xb, rng.integers(0, spare + 1, len(bi)), crop)
+                    xb = crop_inputs(xb, rng.integers(0, spare + 1, len(bi)), crop, crop_rms_normalise)
                 xb = xb.to(dev)
                 logits = model(xb)
                 loss = F.cross_entropy(logits, yb)
