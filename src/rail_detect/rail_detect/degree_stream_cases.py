@@ -1,0 +1,163 @@
+"""Read fastener and CA degrees from simulated streams the way the detector node does (no rclpy).
+
+Held-out tables read spans cut from the dataset factory's runs. This check goes through the node's
+own path instead: a short slab track (no sweep has it) is simulated with one support defect
+starting ``offset`` metres into a stage-1 support window, the stream and its healthy twin's
+reference go through :class:`~rail_detect.degree_attacher.DegreeAttacher`, and a stage-1 report
+starting at that window boundary asks for the degree, as the detector would send it. The true
+start is then anywhere in the window, which is what the shipped models are trained for.
+
+``python -m rail_detect.degree_stream_cases --out DIR`` writes ``stream_cases.json`` and
+``stream_cases.md``; ``--models DIR`` reads other models than the shipped ones.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+__all__ = ["StreamCase", "default_cases", "read_stream_cases", "summarise", "main"]
+
+#: Start of the stage-1 support window the defects start in, m (track mileage).
+WINDOW_START_M = 60.0
+
+
+@dataclass(frozen=True)
+class StreamCase:
+    """One support defect on the stream.
+
+    ``degree``: loose fasteners (count) or CA void length (m); ``rail``: ``both``, ``left`` or
+    ``right`` (fasteners only); ``offset_m``: where the defect starts in the window, m.
+    """
+
+    defect_type: str
+    degree: float
+    offset_m: float
+    rail: str = "both"
+
+
+def default_cases() -> list[StreamCase]:
+    """3, 6, 10 loose fasteners on both rails and on the left rail; CA voids of 1.3, 3.25 and
+    5.2 m; each starting 0, 1, 2.5, 3.2 and 4.5 m into the window."""
+    offsets = (0.0, 1.0, 2.5, 3.2, 4.5)
+    cases = [StreamCase("fastener_looseness", n, o, rail) for rail in ("both", "left")
+             for n in (3, 6, 10) for o in offsets]
+    cases += [StreamCase("ca_mortar_disengagement", length, o) for length in (1.3, 3.25, 5.2) for o in offsets]
+    return cases
+
+
+def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int) -> dict[str, Any]:
+    defect: dict[str, Any] = {"type": case.defect_type, "start_m": WINDOW_START_M + case.offset_m}
+    if case.defect_type == "fastener_looseness":
+        defect.update(count=int(case.degree), rail=case.rail)
+    elif case.defect_type == "ca_mortar_disengagement":
+        defect.update(length_m=float(case.degree))
+    else:
+        raise ValueError(f"defect_type must be 'fastener_looseness' or 'ca_mortar_disengagement'; "
+                         f"got {case.defect_type!r}")
+    return {"name": "stream_case", "vehicle": vehicle, "speed_kmh": speed_kmh, "sampling_hz": 10000,
+            "seed": seed, "track": {"type": "crts2_slab", "length_m": 110, "start_mileage_m": 0,
+                                    "irregularity": {"psd": "chinese_hsr", "seed": seed + 1}},
+            "noise": {"white_percent": 1}, "defects": [defect]}
+
+
+def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None = None,
+                      vehicle: str = "CRH3", speed_kmh: float = 300.0, seed: int = 6,
+                      window_length_m: float = 5.0, progress: bool = True) -> list[dict[str, Any]]:
+    """Simulate each case and read its degree through the node's path.
+
+    Returns one row per case: the case, the degree read, the stage and model, and the error.
+    All cases share one track, irregularity and reference (the healthy twin of the first).
+    """
+    from rail_features.reference import TrackReference, healthy_twin
+    from rail_msgs_py.codecs import Defect
+    from rail_sim.scenario import parse_scenario
+    from rail_sim.streaming import stream_scenario
+    from tqdm import tqdm
+
+    from rail_detect.degree_attacher import DegreeAttacher
+    from rail_detect.degree_estimator import DegreeEstimator
+
+    cases = list(cases)
+    if not cases:
+        raise ValueError("cases: at least one StreamCase is needed")
+    estimator = DegreeEstimator.from_directory(models_dir)
+    twin = healthy_twin(parse_scenario(_scenario(cases[0], vehicle, speed_kmh, seed)))
+    reference = TrackReference.from_blocks(b.block for b in stream_scenario(twin, 0.1))
+    rows = []
+    for i, case in enumerate(tqdm(cases, desc="stream cases", disable=not progress)):
+        scen = parse_scenario(_scenario(case, vehicle, speed_kmh, seed))
+        att = DegreeAttacher(estimator, reference, window_length_m=window_length_m)
+        for b in stream_scenario(scen, 0.1):
+            att.on_block(b.block)
+        report = Defect(defect_type=case.defect_type, severity_level=1, mileage_start_m=WINDOW_START_M,
+                        mileage_end_m=WINDOW_START_M + 2 * window_length_m, confidence=1.0, stage="svm",
+                        defect_id=f"case-{i}", vehicle_type=vehicle)
+        d = att.on_report(report)
+        read = float(d.degree) if att.failures == 0 and math.isfinite(d.degree) else math.nan
+        rows.append({**asdict(case), "read": read, "error": read - case.degree, "unit": d.degree_unit,
+                     "stage": d.stage, "model": d.model_version, "failure": att.last_error or ""})
+    return rows
+
+
+def _step(defect_type: str) -> float:
+    return 1.0 if defect_type == "fastener_looseness" else 0.325
+
+
+def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per defect type and rail: cases, read exactly, within one class, within two classes."""
+    out: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        key = r["defect_type"] if r["defect_type"] != "fastener_looseness" else f"fastener_looseness/{r['rail']}"
+        s = out.setdefault(key, {"cases": 0, "exact": 0, "within_one": 0, "within_two": 0})
+        k = abs(r["error"]) / _step(r["defect_type"])
+        s["cases"] += 1
+        s["exact"] += int(k < 0.5)
+        s["within_one"] += int(k < 1.5)
+        s["within_two"] += int(k < 2.5)
+    return out
+
+
+def _markdown(rows: Sequence[dict[str, Any]], vehicle: str, speed_kmh: float) -> str:
+    lines = [f"# Degrees read from simulated streams ({vehicle}, {speed_kmh:g} km/h, 110 m slab track)", "",
+             f"Each defect starts `offset` m into the stage-1 window that starts at {WINDOW_START_M:g} m; "
+             "the report gives the window start, as the detector does.", "",
+             "| defect | rail | true | offset (m) | read | stage | model |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['defect_type']} | {r['rail']} | {r['degree']:g} | {r['offset_m']:g} | "
+                     f"{r['read']:.4g} | {r['stage']} | {r['model']} |")
+    lines += ["", "| defect / rail | cases | exact | within one class | within two classes |",
+              "|---|---|---|---|---|"]
+    for k, s in summarise(rows).items():
+        lines.append(f"| {k} | {s['cases']} | {s['exact']} | {s['within_one']} | {s['within_two']} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m rail_detect.degree_stream_cases", description=__doc__.split("\n")[0])
+    p.add_argument("--out", required=True, help="output directory (stream_cases.json, stream_cases.md)")
+    p.add_argument("--models", default=None, help="degree model directory (default: the shipped models)")
+    p.add_argument("--vehicle", default="CRH3")
+    p.add_argument("--speed-kmh", type=float, default=300.0)
+    p.add_argument("--seed", type=int, default=6)
+    p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement"),
+                   default=("fastener_looseness", "ca_mortar_disengagement"))
+    a = p.parse_args(argv)
+    cases = [c for c in default_cases() if c.defect_type in a.defects]
+    rows = read_stream_cases(cases, a.models, a.vehicle, a.speed_kmh, a.seed)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "stream_cases.json").write_text(json.dumps({"vehicle": a.vehicle, "speed_kmh": a.speed_kmh,
+                                                       "seed": a.seed, "rows": rows,
+                                                       "summary": summarise(rows)}, indent=1))
+    md = _markdown(rows, a.vehicle, a.speed_kmh)
+    (out / "stream_cases.md").write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

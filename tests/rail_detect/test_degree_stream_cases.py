@@ -1,0 +1,36 @@
+"""The stream-case check reads degrees through the node's path (DegreeAttacher)."""
+from __future__ import annotations
+
+import pytest
+
+from rail_detect.degree_stream_cases import StreamCase, _scenario, default_cases, read_stream_cases, summarise
+
+
+def test_default_cases_cover_the_window_for_each_defect():
+    cases = default_cases()
+    assert {c.offset_m for c in cases} == {0.0, 1.0, 2.5, 3.2, 4.5}
+    assert {(c.defect_type, c.rail) for c in cases} == {
+        ('fastener_looseness', 'both'), ('fastener_looseness', 'left'), ('ca_mortar_disengagement', 'both')}
+    assert all(0 <= c.offset_m < 5.0 for c in cases)
+
+
+def test_summary_counts_classes_of_each_defect():
+    rows = [{'defect_type': 'fastener_looseness', 'rail': 'both', 'error': e} for e in (0.0, 1.0, -2.0, 3.0)]
+    rows += [{'defect_type': 'ca_mortar_disengagement', 'rail': 'both', 'error': e} for e in (0.0, -0.325, 0.65)]
+    s = summarise(rows)
+    assert s['fastener_looseness/both'] == {'cases': 4, 'exact': 1, 'within_one': 2, 'within_two': 3}
+    assert s['ca_mortar_disengagement'] == {'cases': 3, 'exact': 1, 'within_one': 2, 'within_two': 3}
+
+
+def test_an_unknown_defect_type_is_named():
+    with pytest.raises(ValueError, match="defect_type"):
+        _scenario(StreamCase('wheel_flat', 1, 0.0), 'CRH3', 300.0, 6)
+    with pytest.raises(ValueError, match="cases"):
+        read_stream_cases([])
+
+
+def test_a_fastener_group_is_read_from_the_stream_with_its_stage_and_model():
+    (row,) = read_stream_cases([StreamCase('fastener_looseness', 6, 3.2)], progress=False)
+    assert row['failure'] == '' and row['unit'] == 'count' and row['stage'] == 'resnet'
+    assert row['model'].startswith('stage2_fastener_looseness')
+    assert abs(row['error']) <= 1.0
