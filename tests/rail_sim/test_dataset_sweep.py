@@ -67,6 +67,9 @@ def test_subset_keeps_twins_and_covers_several_defect_types():
     ({'colour': 'red'}, r"sweep: unknown field\(s\) \['colour'\]"),
     ({'track': {'length_m': 50, 'defect_start_m': 60}}, 'defect_start_m'),
     ({'seeds_per_speed': 0}, 'seeds_per_speed: expected an integer >= 1'),
+    ({'track': {'length_m': 40, 'defect_start_m': {'low': 6, 'high': 5}}}, r'high \(5.0\) must be > low'),
+    ({'track': {'length_m': 40, 'defect_start_m': {'low': 6}}}, r"a range needs exactly the fields \['high', 'low'\]"),
+    ({'track': {'length_m': 40, 'defect_start_m': {'low': 6, 'high': 41}}}, r'defect_start_m \(41.0\) must be inside'),
     ({'defects': {'fastener_looseness': {'rail': 'top'}}},
      r"defects.fastener_looseness.rail: 'top' is not one of \['both', 'left', 'right'\]"),
     ({'defects': {'rail_corrugation': {'rail': ['left', 'left']}}}, 'names a rail twice'),
@@ -97,13 +100,16 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                                                      ('sweep_degree_corrugation.yaml', 26, 13),
                                                      ('sweep_degree_fastener_rails.yaml', 4, 2),
                                                      ('sweep_degree_fastener_one_rail.yaml', 42, 21),
-                                                     ('sweep_degree_corrugation_short.yaml', 26, 13)])
+                                                     ('sweep_degree_corrugation_short.yaml', 26, 13),
+                                                     ('sweep_degree_ca_anywhere.yaml', 84, 21),
+                                                     ('sweep_degree_ca_anywhere_test.yaml', 4, 2)])
 def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[2] / 'src' / 'rail_bringup' / 'config' / name
     runs = expand(SweepConfig.from_file(path))
-    counts = collections.Counter((r.vehicle, r.label, repr(sorted(r.defect.items())))
+    # (the start is left out of the case: a sweep with a range of starts draws one per run)
+    counts = collections.Counter((r.vehicle, r.label, repr(sorted((k, v) for k, v in r.defect.items() if k != 'start_m')))
                                  for r in runs if r.defect is not None)
     assert set(counts.values()) == {per_class}  # every defect case: speeds x seeds runs per vehicle
     assert {r.vehicle for r in runs} == {'CRH3', 'CRH2'}
@@ -113,6 +119,10 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
         assert len(runs) == 3024
     if name == 'sweep_degree_ca.yaml':  # CA voids only: 2 vehicles x 21 speeds x 4 seeds x (20 + twin)
         assert len(runs) == 3528 and {r.label for r in runs} == {'normal', 'ca_mortar_disengagement'}
+    if name.startswith('sweep_degree_ca_anywhere'):  # voids over one slab pitch, 3.5 m into slab 5 to slab 6
+        starts = [r.defect['start_m'] for r in runs if r.defect]
+        assert len(runs) == (3528 if name == 'sweep_degree_ca_anywhere.yaml' else 168)
+        assert 36.0 <= min(starts) < 36.5 and 42.0 < max(starts) <= 42.5
     if name == 'sweep_degree_fastener_rails.yaml':  # 2 vehicles x 2 speeds x 2 seeds x (15 x 3 rails + twin)
         assert len(runs) == 368 and {r.defect['rail'] for r in runs if r.defect} == {'both', 'left', 'right'}
     if name == 'sweep_degree_fastener_one_rail.yaml':  # 2 vehicles x 21 speeds x 2 seeds x (15 x 2 rails + twin)
@@ -140,3 +150,25 @@ def test_a_list_of_rails_gives_a_defect_case_per_rail_and_one_rail_keeps_the_pla
     both = {r.run_id: r for r in runs3 if r.defect is not None and r.defect['rail'] == 'both'}
     assert set(both) == {r.run_id for r in runs1 if r.defect is not None}
     assert {r.irregularity_seed for r in runs3} == {r.irregularity_seed for r in runs1}
+
+
+def test_a_range_of_defect_starts_draws_each_run_its_own_start_and_keeps_the_twins():
+    """A CA void or fastener group can be placed anywhere against the slabs: each defective run
+    draws its start (seeded, uniform in [low, high]); the healthy twins and their irregularity
+    are those of the sweep with one start."""
+    base = {'name': 'starts', 'vehicles': ['CRH3'], 'psds': ['chinese_hsr'], 'speeds_kmh': [300, 310],
+            'seeds_per_speed': 2, 'defects': {'ca_mortar_disengagement': {'length_m': [1.3, 3.25]}}}
+    fixed = SweepConfig.from_mapping({**base, 'track': {'length_m': 40, 'defect_start_m': 6}})
+    ranged = SweepConfig.from_mapping({**base, 'track': {'length_m': 40, 'defect_start_m': {'low': 6, 'high': 12.5}}})
+    a, b = expand(ranged), expand(ranged)
+    assert a == b
+    starts = [r.defect['start_m'] for r in a if r.defect]
+    assert len(starts) == 8 and len(set(starts)) == 8
+    assert all(36.0 <= s <= 42.5 for s in starts)  # RUN_START_M + [low, high]
+    assert {r.defect['start_m'] for r in expand(fixed) if r.defect} == {36.0}
+    twins = lambda runs: [(r.run_id, r.irregularity_seed) for r in runs if r.defect is None]  # noqa: E731
+    assert twins(a) == twins(expand(fixed))
+    assert ranged.config_hash() != fixed.config_hash()
+    # a sweep with one start serialises as before the range existed (its datasets keep their hash)
+    assert 'defect_start_range_m' not in fixed.to_dict()
+    assert ranged.to_dict()['defect_start_range_m'] == [6.0, 12.5]

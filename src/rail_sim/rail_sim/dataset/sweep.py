@@ -93,6 +93,10 @@ class SweepConfig:
     sampling_hz: float = 10_000.0
     track_length_m: float = 100.0
     defect_start_m: float = 40.0
+    #: ``(low, high)``, m: each defective run starts its defect at a seeded uniform draw in this
+    #: range instead of at ``defect_start_m`` (= ``low``), so that a CA void or a fastener group
+    #: lies at other places against the slabs and fasteners (``track.defect_start_m: {low, high}``).
+    defect_start_range_m: tuple[float, float] | None = None
     noise_percent: float = 0.0
     healthy_twins: bool = True
     defects: Mapping[str, Mapping[str, Any]] = field(
@@ -146,8 +150,20 @@ class SweepConfig:
                 raise ValueError(f'track: unknown field(s) {bad}; allowed: '
                                  "['defect_start_m', 'length_m']")
             kw['track_length_m'] = _positive(track.get('length_m', 100.0), 'track.length_m')
-            kw['defect_start_m'] = _positive(track.get('defect_start_m', 40.0),
-                                             'track.defect_start_m')
+            start = track.get('defect_start_m', 40.0)
+            if isinstance(start, Mapping):
+                bad = sorted(set(start) - {'low', 'high'})
+                if bad or not {'low', 'high'} <= set(start):
+                    raise ValueError("track.defect_start_m: a range needs exactly the fields "
+                                     f"['high', 'low']; got {sorted(start)}")
+                low = _positive(start['low'], 'track.defect_start_m.low')
+                high = _positive(start['high'], 'track.defect_start_m.high')
+                if not high > low:
+                    raise ValueError(f'track.defect_start_m: high ({high}) must be > low ({low}) m')
+                kw['defect_start_m'] = low
+                kw['defect_start_range_m'] = (low, high)
+            else:
+                kw['defect_start_m'] = _positive(start, 'track.defect_start_m')
         if 'noise' in m:
             noise = dict(m['noise'])
             kw['noise_percent'] = float(noise.get('white_percent', 0.0))
@@ -163,8 +179,9 @@ class SweepConfig:
                     raise ValueError(f'defects: {k!r} is not one of {list(DEFECT_TYPES)}')
             kw['defects'] = {k: dict(v or {}) for k, v in defects.items()}
         cfg = SweepConfig(**kw)
-        if cfg.defect_start_m >= cfg.track_length_m:
-            raise ValueError(f'track.defect_start_m ({cfg.defect_start_m}) must be inside the '
+        last = cfg.defect_start_range_m[1] if cfg.defect_start_range_m else cfg.defect_start_m
+        if last >= cfg.track_length_m:
+            raise ValueError(f'track.defect_start_m ({last}) must be inside the '
                              f'track (length_m {cfg.track_length_m})')
         return cfg
 
@@ -181,6 +198,10 @@ class SweepConfig:
         """Return a JSON-serialisable dict (stored in the dataset manifest)."""
         d = asdict(self)
         d['defects'] = {k: dict(v) for k, v in self.defects.items()}
+        if self.defect_start_range_m is None:
+            del d['defect_start_range_m']  # the hash of a sweep with one start stays what it was
+        else:
+            d['defect_start_range_m'] = list(self.defect_start_range_m)
         return d
 
     def config_hash(self) -> str:
@@ -294,6 +315,10 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
                     k += 1
                     irr_seed = int(child.generate_state(1)[0])
                     noise_seeds = child.spawn(len(levels) + 1)
+                    starts = None
+                    if cfg.defect_start_range_m is not None:
+                        lo, hi = cfg.defect_start_range_m
+                        starts = np.random.default_rng(child.spawn(1)[0]).uniform(lo, hi, len(levels))
                     common = dict(vehicle=vehicle, psd=psd, speed_kmh=float(speed),
                                   irregularity_seed=irr_seed,
                                   track_length_m=cfg.track_length_m,
@@ -307,6 +332,8 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
                             degree_unit='', noise_seed=int(noise_seeds[0].generate_state(1)[0]),
                             **common))
                     for j, (label, degree, unit, defect) in enumerate(levels):
+                        if starts is not None:
+                            defect = {**defect, 'start_m': round(RUN_START_M + float(starts[j]), 3)}
                         runs.append(RunSpec(
                             run_id=_run_id({**common, 'defect': defect}), label=label,
                             degree=degree, degree_unit=unit, defect=defect, twin=twin_id,
