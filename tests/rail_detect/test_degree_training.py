@@ -223,7 +223,9 @@ def test_crop_inputs_rms_normalise_matches_the_numpy_normalisation():
     rng = np.random.default_rng(0)
     X = rng.normal(size=(3, 4, 5, 40)).astype(np.float32) * np.array([1, 2, 3, 4, 5], np.float32)[:, None]
     offs = [0, 5, 10]
-    c = crop_inputs(torch.as_tensor(X), offs, 30, rms_normalise=True).numpy()
+    Xt = torch.as_tensor(X.copy())
+    c = crop_inputs(Xt, offs, 30, rms_normalise=True).numpy()
+    assert np.array_equal(Xt.numpy(), X)  # the inputs are left as they were
     for i, k in enumerate(offs):
         expected = normalise_reference_rms(X[i, ..., k:k + 30].copy())
         np.testing.assert_allclose(c[i], expected, rtol=1e-5)

@@ -177,8 +177,7 @@ def crop_inputs(X: Tensor, offsets: Any, length: int, rms_normalise: bool = Fals
         if out.dim() != 4 or out.shape[2] < 5:
             raise ValueError(f"rms_normalise needs inputs (N, nw, 5, L); got {tuple(X.shape)}")
         rms = out[:, :, 1:3].double().pow(2).mean(dim=(1, 2, 3), keepdim=True).sqrt().clamp_min(1e-12)
-        out = out.clone()
-        out[:, :, 1:5] /= rms.to(out.dtype)
+        out[:, :, 1:5] /= rms.to(out.dtype)  # gather made a new tensor: X is left as it was
     return out
 
 
