@@ -104,7 +104,12 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
 
 
 def _step(defect_type: str) -> float:
-    return 1.0 if defect_type == "fastener_looseness" else 0.325
+    """Spacing of the degree classes of a defect type (1 fastener, 0.325 m of void)."""
+    from rail_detect.degree_classes import degree_classes
+    from rail_detect.degree_estimator import DegreeEstimator
+
+    v = degree_classes(DegreeEstimator.defect_key(defect_type)).values
+    return float(v[1] - v[0])
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
