@@ -34,3 +34,18 @@ def test_a_fastener_group_is_read_from_the_stream_with_its_stage_and_model():
     assert row['failure'] == '' and row['unit'] == 'count' and row['stage'] == 'resnet'
     assert row['model'].startswith('stage2_fastener_looseness')
     assert abs(row['error']) <= 1.0
+
+
+def test_the_command_reads_every_case_on_each_speed_and_seed(tmp_path, monkeypatch):
+    import json
+
+    from rail_detect import degree_stream_cases as sc
+
+    monkeypatch.setattr(sc, 'default_cases', lambda: [StreamCase('ca_mortar_disengagement', 1.3, 1.0)])
+    assert sc.main(['--out', str(tmp_path), '--defects', 'ca_mortar_disengagement',
+                    '--speed-kmh', '280', '--seed', '6', '7']) == 0
+    out = json.loads((tmp_path / 'stream_cases.json').read_text())
+    assert [(r['speed_kmh'], r['seed']) for r in out['rows']] == [(280.0, 6), (280.0, 7)]
+    assert all(r['failure'] == '' for r in out['rows'])
+    assert out['summary']['ca_mortar_disengagement']['cases'] == 2
+    assert '| 280 | 7 |' in (tmp_path / 'stream_cases.md').read_text()

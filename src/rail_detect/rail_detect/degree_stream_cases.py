@@ -8,7 +8,8 @@ starting at that window boundary asks for the degree, as the detector would send
 start is then anywhere in the window, which is what the shipped models are trained for.
 
 ``python -m rail_detect.degree_stream_cases --out DIR`` writes ``stream_cases.json`` and
-``stream_cases.md``; ``--models DIR`` reads other models than the shipped ones.
+``stream_cases.md``; ``--models DIR`` reads other models than the shipped ones; ``--speed-kmh`` and
+``--seed`` take several values, and every case is then read on each speed and track realisation.
 """
 from __future__ import annotations
 
@@ -98,7 +99,8 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
                         defect_id=f"case-{i}", vehicle_type=vehicle)
         d = att.on_report(report)
         read = float(d.degree) if att.failures == 0 and math.isfinite(d.degree) else math.nan
-        rows.append({**asdict(case), "read": read, "error": read - case.degree, "unit": d.degree_unit,
+        rows.append({**asdict(case), "speed_kmh": float(speed_kmh), "seed": int(seed), "read": read,
+                     "error": read - case.degree, "unit": d.degree_unit,
                      "stage": d.stage, "model": d.model_version, "failure": att.last_error or ""})
     return rows
 
@@ -126,14 +128,18 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return out
 
 
-def _markdown(rows: Sequence[dict[str, Any]], vehicle: str, speed_kmh: float) -> str:
-    lines = [f"# Degrees read from simulated streams ({vehicle}, {speed_kmh:g} km/h, 110 m slab track)", "",
+def _markdown(rows: Sequence[dict[str, Any]], vehicle: str, speeds_kmh: Sequence[float],
+              seeds: Sequence[int]) -> str:
+    speeds = ", ".join(f"{v:g}" for v in speeds_kmh)
+    lines = [f"# Degrees read from simulated streams ({vehicle}, {speeds} km/h, 110 m slab track)", "",
              f"Each defect starts `offset` m into the stage-1 window that starts at {WINDOW_START_M:g} m; "
-             "the report gives the window start, as the detector does.", "",
-             "| defect | rail | true | offset (m) | read | stage | model |", "|---|---|---|---|---|---|---|"]
+             "the report gives the window start, as the detector does. Track seeds: "
+             + ", ".join(str(s) for s in seeds) + ".", "",
+             "| defect | rail | true | offset (m) | speed (km/h) | seed | read | stage | model |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['defect_type']} | {r['rail']} | {r['degree']:g} | {r['offset_m']:g} | "
-                     f"{r['read']:.4g} | {r['stage']} | {r['model']} |")
+                     f"{r['speed_kmh']:g} | {r['seed']} | {r['read']:.4g} | {r['stage']} | {r['model']} |")
     lines += ["", "| defect / rail | cases | exact | within one class | within two classes |",
               "|---|---|---|---|---|"]
     for k, s in summarise(rows).items():
@@ -146,19 +152,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="output directory (stream_cases.json, stream_cases.md)")
     p.add_argument("--models", default=None, help="degree model directory (default: the shipped models)")
     p.add_argument("--vehicle", default="CRH3")
-    p.add_argument("--speed-kmh", type=float, default=300.0)
-    p.add_argument("--seed", type=int, default=6)
+    p.add_argument("--speed-kmh", type=float, nargs="+", default=[300.0],
+                   help="train speeds, km/h; every case is read at each")
+    p.add_argument("--seed", type=int, nargs="+", default=[6],
+                   help="scenario seeds (the irregularity draws seed + 1); every case is read on each")
     p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement"),
                    default=("fastener_looseness", "ca_mortar_disengagement"))
     a = p.parse_args(argv)
     cases = [c for c in default_cases() if c.defect_type in a.defects]
-    rows = read_stream_cases(cases, a.models, a.vehicle, a.speed_kmh, a.seed)
+    rows = [r for v in a.speed_kmh for seed in a.seed
+            for r in read_stream_cases(cases, a.models, a.vehicle, v, seed)]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "stream_cases.json").write_text(json.dumps({"vehicle": a.vehicle, "speed_kmh": a.speed_kmh,
                                                        "seed": a.seed, "rows": rows,
                                                        "summary": summarise(rows)}, indent=1))
-    md = _markdown(rows, a.vehicle, a.speed_kmh)
+    md = _markdown(rows, a.vehicle, a.speed_kmh, a.seed)
     (out / "stream_cases.md").write_text(md)
     print(md)
     return 0
