@@ -102,7 +102,8 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                                                      ('sweep_degree_fastener_one_rail.yaml', 42, 21),
                                                      ('sweep_degree_corrugation_short.yaml', 26, 13),
                                                      ('sweep_degree_ca_anywhere.yaml', 84, 21),
-                                                     ('sweep_degree_ca_anywhere_test.yaml', 4, 2)])
+                                                     ('sweep_degree_ca_anywhere_test.yaml', 4, 2),
+                                                     ('sweep_degree_ca_anywhere_test_large.yaml', 24, 6)])
 def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
     from pathlib import Path
 
@@ -121,8 +122,12 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
         assert len(runs) == 3528 and {r.label for r in runs} == {'normal', 'ca_mortar_disengagement'}
     if name.startswith('sweep_degree_ca_anywhere'):  # voids over one slab pitch, 3.5 m into slab 5 to slab 6
         starts = [r.defect['start_m'] for r in runs if r.defect]
-        assert len(runs) == (3528 if name == 'sweep_degree_ca_anywhere.yaml' else 168)
+        assert len(runs) == {'sweep_degree_ca_anywhere.yaml': 3528, 'sweep_degree_ca_anywhere_test.yaml': 168,
+                             'sweep_degree_ca_anywhere_test_large.yaml': 1008}[name]
         assert 36.0 <= min(starts) < 36.5 and 42.0 < max(starts) <= 42.5
+    if name == 'sweep_degree_ca_anywhere_test_large.yaml':  # only speeds the training split never sees
+        trained = {r.speed_kmh for r in expand(SweepConfig.from_file(path.with_name('sweep_degree_ca_anywhere.yaml')))}
+        assert {r.speed_kmh for r in runs} & (trained - {275.0, 325.0}) == set()
     if name == 'sweep_degree_fastener_rails.yaml':  # 2 vehicles x 2 speeds x 2 seeds x (15 x 3 rails + twin)
         assert len(runs) == 368 and {r.defect['rail'] for r in runs if r.defect} == {'both', 'left', 'right'}
     if name == 'sweep_degree_fastener_one_rail.yaml':  # 2 vehicles x 21 speeds x 2 seeds x (15 x 2 rails + twin)
