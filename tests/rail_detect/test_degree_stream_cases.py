@@ -43,9 +43,16 @@ def test_the_command_reads_every_case_on_each_speed_and_seed(tmp_path, monkeypat
 
     monkeypatch.setattr(sc, 'default_cases', lambda: [StreamCase('ca_mortar_disengagement', 1.3, 1.0)])
     assert sc.main(['--out', str(tmp_path), '--defects', 'ca_mortar_disengagement',
-                    '--speed-kmh', '280', '--seed', '6', '7']) == 0
+                    '--speed-kmh', '280', '--seed', '6', '7', '--noise-percent', '2']) == 0
     out = json.loads((tmp_path / 'stream_cases.json').read_text())
     assert [(r['speed_kmh'], r['seed']) for r in out['rows']] == [(280.0, 6), (280.0, 7)]
-    assert all(r['failure'] == '' for r in out['rows'])
+    assert all(r['failure'] == '' and r['noise_percent'] == 2.0 for r in out['rows'])
     assert out['summary']['ca_mortar_disengagement']['cases'] == 2
-    assert '| 280 | 7 |' in (tmp_path / 'stream_cases.md').read_text()
+    md = (tmp_path / 'stream_cases.md').read_text()
+    assert '| 280 | 7 |' in md and 'white noise 2 %' in md
+
+
+def test_the_noise_level_reaches_the_simulated_stream():
+    case = StreamCase('ca_mortar_disengagement', 1.3, 1.0)
+    assert _scenario(case, 'CRH3', 300.0, 6)['noise'] == {'white_percent': 1.0}
+    assert _scenario(case, 'CRH3', 300.0, 6, noise_percent=2.5)['noise'] == {'white_percent': 2.5}

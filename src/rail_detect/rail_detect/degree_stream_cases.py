@@ -50,7 +50,8 @@ def default_cases() -> list[StreamCase]:
     return cases
 
 
-def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int) -> dict[str, Any]:
+def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int,
+              noise_percent: float = 1.0) -> dict[str, Any]:
     defect: dict[str, Any] = {"type": case.defect_type, "start_m": WINDOW_START_M + case.offset_m}
     if case.defect_type == "fastener_looseness":
         defect.update(count=int(case.degree), rail=case.rail)
@@ -62,14 +63,17 @@ def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int) -> di
     return {"name": "stream_case", "vehicle": vehicle, "speed_kmh": speed_kmh, "sampling_hz": 10000,
             "seed": seed, "track": {"type": "crts2_slab", "length_m": 110, "start_mileage_m": 0,
                                     "irregularity": {"psd": "chinese_hsr", "seed": seed + 1}},
-            "noise": {"white_percent": 1}, "defects": [defect]}
+            "noise": {"white_percent": float(noise_percent)}, "defects": [defect]}
 
 
 def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None = None,
                       vehicle: str = "CRH3", speed_kmh: float = 300.0, seed: int = 6,
-                      window_length_m: float = 5.0, progress: bool = True) -> list[dict[str, Any]]:
+                      window_length_m: float = 5.0, progress: bool = True,
+                      noise_percent: float = 1.0) -> list[dict[str, Any]]:
     """Simulate each case and read its degree through the node's path.
 
+    ``noise_percent``: white measurement noise, % of RMS, on the stream and on the healthy
+    twin that gives the reference (each with its own noise seed).
     Returns one row per case: the case, the degree read, the stage and model, and the error.
     All cases share one track, irregularity and reference (the healthy twin of the first).
     """
@@ -86,11 +90,11 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
     if not cases:
         raise ValueError("cases: at least one StreamCase is needed")
     estimator = DegreeEstimator.from_directory(models_dir)
-    twin = healthy_twin(parse_scenario(_scenario(cases[0], vehicle, speed_kmh, seed)))
+    twin = healthy_twin(parse_scenario(_scenario(cases[0], vehicle, speed_kmh, seed, noise_percent)))
     reference = TrackReference.from_blocks(b.block for b in stream_scenario(twin, 0.1))
     rows = []
     for i, case in enumerate(tqdm(cases, desc="stream cases", disable=not progress)):
-        scen = parse_scenario(_scenario(case, vehicle, speed_kmh, seed))
+        scen = parse_scenario(_scenario(case, vehicle, speed_kmh, seed, noise_percent))
         att = DegreeAttacher(estimator, reference, window_length_m=window_length_m)
         for b in stream_scenario(scen, 0.1):
             att.on_block(b.block)
@@ -99,7 +103,8 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
                         defect_id=f"case-{i}", vehicle_type=vehicle)
         d = att.on_report(report)
         read = float(d.degree) if att.failures == 0 and math.isfinite(d.degree) else math.nan
-        rows.append({**asdict(case), "speed_kmh": float(speed_kmh), "seed": int(seed), "read": read,
+        rows.append({**asdict(case), "speed_kmh": float(speed_kmh), "seed": int(seed),
+                     "noise_percent": float(noise_percent), "read": read,
                      "error": read - case.degree, "unit": d.degree_unit,
                      "stage": d.stage, "model": d.model_version, "failure": att.last_error or ""})
     return rows
@@ -129,12 +134,12 @@ def summarise(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 
 
 def _markdown(rows: Sequence[dict[str, Any]], vehicle: str, speeds_kmh: Sequence[float],
-              seeds: Sequence[int]) -> str:
+              seeds: Sequence[int], noise_percent: float = 1.0) -> str:
     speeds = ", ".join(f"{v:g}" for v in speeds_kmh)
     lines = [f"# Degrees read from simulated streams ({vehicle}, {speeds} km/h, 110 m slab track)", "",
              f"Each defect starts `offset` m into the stage-1 window that starts at {WINDOW_START_M:g} m; "
              "the report gives the window start, as the detector does. Track seeds: "
-             + ", ".join(str(s) for s in seeds) + ".", "",
+             + ", ".join(str(s) for s in seeds) + f"; white noise {noise_percent:g} % of RMS.", "",
              "| defect | rail | true | offset (m) | speed (km/h) | seed | read | stage | model |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -156,18 +161,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="train speeds, km/h; every case is read at each")
     p.add_argument("--seed", type=int, nargs="+", default=[6],
                    help="scenario seeds (the irregularity draws seed + 1); every case is read on each")
+    p.add_argument("--noise-percent", type=float, default=1.0,
+                   help="white measurement noise on the stream and its reference, %% of RMS")
     p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement"),
                    default=("fastener_looseness", "ca_mortar_disengagement"))
     a = p.parse_args(argv)
     cases = [c for c in default_cases() if c.defect_type in a.defects]
     rows = [r for v in a.speed_kmh for seed in a.seed
-            for r in read_stream_cases(cases, a.models, a.vehicle, v, seed)]
+            for r in read_stream_cases(cases, a.models, a.vehicle, v, seed, noise_percent=a.noise_percent)]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "stream_cases.json").write_text(json.dumps({"vehicle": a.vehicle, "speed_kmh": a.speed_kmh,
-                                                       "seed": a.seed, "rows": rows,
+                                                       "seed": a.seed, "noise_percent": a.noise_percent, "rows": rows,
                                                        "summary": summarise(rows)}, indent=1))
-    md = _markdown(rows, a.vehicle, a.speed_kmh, a.seed)
+    md = _markdown(rows, a.vehicle, a.speed_kmh, a.seed, a.noise_percent)
     (out / "stream_cases.md").write_text(md)
     print(md)
     return 0
