@@ -163,3 +163,20 @@ def test_train_stage2_for_an_uncertain_span_start_and_read_it_with_misplaced_sta
     msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--out",
                         str(tmp_path / "bad.pt"), "--start-jitter", "5", *SPAN, *COMMON])
     assert isinstance(msg, str) and "start_jitter_m must be in [0, span_length_m / 2]" in msg
+
+
+def test_train_stage2_resumes_an_ensemble_and_trains_on_to_more_epochs(pair_dataset, tmp_path):
+    import torch
+
+    args = ["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
+            "--ensemble", "2", *SPAN, *COMMON, "--patience", "10"]
+    whole, cut = tmp_path / "whole.pt", tmp_path / "cut.pt"
+    assert railmon.main([*args, "--out", str(whole), "--epochs", "4"]) == 0
+    assert railmon.main([*args, "--out", str(cut), "--epochs", "2"]) == 0  # cut off after 2 epochs
+    assert railmon.main([*args, "--out", str(cut), "--epochs", "4", "--resume"]) == 0
+    a, _ = load_torch_model(whole, expected_kind="stage2_degree/ca_void")
+    b, meta = load_torch_model(cut, expected_kind="stage2_degree/ca_void")
+    for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+        torch.testing.assert_close(x, y, rtol=0, atol=0, msg=k)
+    last = torch.load(tmp_path / "cut.pt.ckpt" / "member1" / "last.pt", weights_only=False)
+    assert last["epoch"] == 4 and last["history"]["epoch"] == [1.0, 2.0, 3.0, 4.0]

@@ -233,3 +233,37 @@ def test_crop_inputs_rms_normalise_matches_the_numpy_normalisation():
     assert np.sqrt(np.mean(c[:, :, 1:3].astype(np.float64) ** 2, axis=(1, 2, 3))) == pytest.approx(1.0)
     with pytest.raises(ValueError, match="rms_normalise"):
         crop_inputs(torch.zeros(2, 1, 3, 10), [0, 1], 4, rms_normalise=True)
+
+
+def test_a_run_cut_off_and_resumed_ends_as_the_uninterrupted_run(tmp_path):
+    # dropout and random crops: the resumed run must also restore both random streams
+    X, y = _spans(6, seed=4, freqs=[0.08, 0.1])
+    kw = dict(num_classes=2, val_fraction=0.25, batch_size=4, lr=3e-3, patience=50, seed=5, progress=False,
+              num_threads=1, model_kwargs=dict(TINY, dropout=0.3), crop_length=200)
+    whole, h_whole = fit_degree_model(X, y, epochs=6, checkpoint_dir=tmp_path / 'whole', **kw)
+    fit_degree_model(X, y, epochs=3, checkpoint_dir=tmp_path / 'cut', **kw)  # the session ends here
+    resumed, h_res = fit_degree_model(X, y, epochs=6, checkpoint_dir=tmp_path / 'cut', resume=True, **kw)
+    assert h_res['epoch'] == [1, 2, 3, 4, 5, 6] and h_res['best_epoch'] == h_whole['best_epoch']
+    np.testing.assert_array_equal(h_res['val_loss'], h_whole['val_loss'])
+    for (k, a), (_, b) in zip(whole.state_dict().items(), resumed.state_dict().items()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=k)
+    # without the resume flag the same directory starts afresh
+    fresh, h_fresh = fit_degree_model(X, y, epochs=3, checkpoint_dir=tmp_path / 'cut', **kw)
+    assert h_fresh['epoch'] == [1, 2, 3]
+
+
+def test_resume_refuses_other_data_and_keeps_an_early_stop(tmp_path):
+    X, y = _spans(6, seed=4, freqs=[0.08, 0.1])
+    kw = dict(num_classes=2, val_fraction=0.25, batch_size=4, seed=5, progress=False, num_threads=1,
+              model_kwargs=TINY)
+    with pytest.raises(ValueError, match="checkpoint_dir"):
+        fit_degree_model(X, y, epochs=2, resume=True, **kw)
+    fit_degree_model(X, y, epochs=2, checkpoint_dir=tmp_path, **kw)
+    with pytest.raises(ValueError, match="same data"):
+        fit_degree_model(X[:-2], y[:-2], epochs=4, checkpoint_dir=tmp_path, resume=True, **kw)
+    # lr 0: only the BatchNorm statistics move, and patience 2 soon stops the run
+    _, h = fit_degree_model(X, y, epochs=20, lr=0.0, patience=2, checkpoint_dir=tmp_path / 'stop', **kw)
+    assert h['stopped_early'] and h['epoch'][-1] < 20
+    _, h2 = fit_degree_model(X, y, epochs=40, lr=0.0, patience=2, checkpoint_dir=tmp_path / 'stop',
+                             resume=True, **kw)
+    assert h2['stopped_early'] and h2['epoch'] == h['epoch'] and h2['best_epoch'] == h['best_epoch']

@@ -204,16 +204,19 @@ def _inputs(data: DegreeData, n_wheelsets: int) -> np.ndarray:
 
 def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelsets: int | None = None,
                  settings: DegreeTrainSettings | None = None, checkpoint_dir: str | Path | None = None,
-                 progress: bool = False, device: str | None = None) -> tuple[nn.Module, dict[str, Any]]:
+                 progress: bool = False, device: str | None = None,
+                 resume: bool = False) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 network on labelled spans (first ``n_wheelsets`` wheelsets, default all).
 
-    Returns the model (CPU, eval mode) and the history of :func:`fit_degree_model`.
+    ``resume``: go on from the checkpoints in ``checkpoint_dir`` (each member's ``last.pt``),
+    see :func:`fit_degree_model`. Returns the model (CPU, eval mode) and the history of
+    :func:`fit_degree_model`.
     """
     st = settings or DegreeTrainSettings()
     if st.ensemble > 1:
         members, hists = _per_member(st, st.ensemble, checkpoint_dir, lambda i, st_i, ck: train_degree(
             train, architecture=architecture, n_wheelsets=n_wheelsets, settings=st_i, checkpoint_dir=ck,
-            progress=progress, device=device))
+            progress=progress, device=device, resume=resume))
         return SeedEnsemble.from_models(members).eval(), ensemble_history(hists)
     nw = train.X.shape[1] if n_wheelsets is None else int(n_wheelsets)
     with torch.random.fork_rng(devices=[]):
@@ -224,7 +227,7 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         crop_length=train.X.shape[-1] - 2 * train.margin, crop_rms_normalise=train.config.reference_rms_normalise,
         val_fraction=st.val_fraction, epochs=st.epochs, batch_size=st.batch_size, lr=st.lr,
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
-        checkpoint_dir=checkpoint_dir,
+        checkpoint_dir=checkpoint_dir, resume=resume,
         progress=progress, device=device, num_threads=st.num_threads)
 
 

@@ -182,7 +182,8 @@ def crop_inputs(X: Tensor, offsets: Any, length: int, rms_normalise: bool = Fals
 
 
 def _save_checkpoint(path: Path, model: nn.Module, epoch: int, history: dict[str, list[float]],
-                     optimizer: torch.optim.Optimizer | None = None) -> None:
+                     optimizer: torch.optim.Optimizer | None = None,
+                     resume_state: dict[str, Any] | None = None) -> None:
     payload: dict[str, Any] = {
         "epoch": epoch,
         "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
@@ -190,9 +191,24 @@ def _save_checkpoint(path: Path, model: nn.Module, epoch: int, history: dict[str
     }
     if optimizer is not None:
         payload["optimizer"] = optimizer.state_dict()
+    if resume_state is not None:
+        payload["resume"] = resume_state
     tmp = path.with_suffix(path.suffix + ".tmp")
     torch.save(payload, tmp)
     tmp.replace(path)
+
+
+def _load_resume_state(path: Path, n: int, n_train: int, n_val: int) -> dict[str, Any]:
+    """A ``last.pt`` written by :func:`fit_degree_model`, checked against the data given now."""
+    saved = torch.load(path, map_location="cpu", weights_only=False)
+    r = saved.get("resume")
+    if r is None or "optimizer" not in saved:
+        raise ValueError(f"{path}: no resume state (written by an older version, or not a last.pt); "
+                         "remove it to start afresh")
+    if (r["n_samples"], r["n_train"], r["n_val"]) != (n, n_train, n_val):
+        raise ValueError(f"{path}: written for {r['n_samples']} samples ({r['n_train']} train / "
+                         f"{r['n_val']} validation), given {n} ({n_train} / {n_val}); resume needs the same data")
+    return saved
 
 
 def fit_degree_model(
@@ -217,6 +233,7 @@ def fit_degree_model(
     select_on: str = "val_loss",
     crop_length: int | None = None,
     crop_rms_normalise: bool = False,
+    resume: bool = False,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 degree network.
 
@@ -265,6 +282,12 @@ def fit_degree_model(
     crop_rms_normalise : bool, default False
         Normalise each crop by its own reference RMS (``crop_inputs(rms_normalise=True)``), for
         inputs built with :attr:`~rail_detect.degree_data.DegreeSpanConfig.reference_rms_normalise`.
+    resume : bool, default False
+        Go on from ``checkpoint_dir/last.pt`` when it is there: weights, optimizer, learning-rate
+        schedule, random streams, best epoch and patience count, so that a run cut off (or
+        called again with more ``epochs``) ends as one uninterrupted run would. The same data
+        and settings must be given; a run that stopped early stays stopped. Without the file the
+        run starts afresh.
 
     Returns
     -------
@@ -283,6 +306,8 @@ def fit_degree_model(
         raise ValueError("epochs, batch_size and patience must be >= 1")
     if select_on not in ("val_loss", "val_accuracy"):
         raise ValueError(f"select_on must be 'val_loss' or 'val_accuracy'; got {select_on!r}")
+    if resume and checkpoint_dir is None:
+        raise ValueError("resume needs checkpoint_dir (where last.pt is)")
     full = Xt.shape[-1]
     crop = full if crop_length is None else int(crop_length)
     if not 1 <= crop <= full:
@@ -315,7 +340,22 @@ def fit_degree_model(
                                         ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "time_s")}
         best_loss, best_acc, best_epoch, best_state, bad = math.inf, -1.0, 0, None, 0
         stopped_early = False
-        bar = _progress(range(1, epochs + 1), progress, "stage 2")
+        first_epoch = 1
+        if resume and (ckpt / "last.pt").exists():
+            saved = _load_resume_state(ckpt / "last.pt", n, len(train_idx), len(val_idx))
+            r = saved["resume"]
+            model.load_state_dict(saved["state_dict"])
+            opt.load_state_dict(saved["optimizer"])
+            sched.load_state_dict(r["scheduler"])
+            rng.bit_generator.state = r["numpy_rng"]
+            torch.set_rng_state(r["torch_rng"])
+            best_loss, best_acc, best_epoch, bad = r["best_loss"], r["best_acc"], r["best_epoch"], r["bad"]
+            best_state, stopped_early = r["best_state"], bool(r["stopped_early"])
+            hist = {k: list(v) for k, v in saved["history"].items()}
+            hist["epoch"] = [int(e) for e in hist["epoch"]]
+            first_epoch = int(saved["epoch"]) + 1
+        last_epoch = first_epoch - 1 if stopped_early else epochs
+        bar = _progress(range(first_epoch, last_epoch + 1), progress, "stage 2")
         for epoch in bar:
             t0 = time.perf_counter()
             model.train()
@@ -361,8 +401,14 @@ def fit_degree_model(
                     _save_checkpoint(ckpt / "best.pt", model, epoch, hist)
             else:
                 bad += 1
+            stopped_early = bad >= patience
             if ckpt is not None:
-                _save_checkpoint(ckpt / "last.pt", model, epoch, hist, opt)
+                _save_checkpoint(ckpt / "last.pt", model, epoch, hist, opt, resume_state={
+                    "scheduler": sched.state_dict(), "numpy_rng": rng.bit_generator.state,
+                    "torch_rng": torch.get_rng_state(), "best_loss": best_loss, "best_acc": best_acc,
+                    "best_epoch": best_epoch, "bad": bad, "stopped_early": stopped_early,
+                    "best_state": best_state, "n_samples": n, "n_train": len(train_idx),
+                    "n_val": len(val_idx)})
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(loss=f"{train_loss:.3f}", acc=f"{train_acc:.3f}", val_acc=f"{val_acc:.3f}")
             if stop_at_train_accuracy is not None:
@@ -372,9 +418,9 @@ def fit_degree_model(
                 if fit_acc >= stop_at_train_accuracy:
                     best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
                     best_epoch = epoch
+                    stopped_early = False
                     break
-            if bad >= patience:
-                stopped_early = True
+            if stopped_early:
                 break
         if best_state is not None:
             model.load_state_dict(best_state)

@@ -93,6 +93,10 @@ def add_stage2_parser(verbs: Any) -> None:
     p.add_argument("--out", required=True, help="model file to write (.pt)")
     p.add_argument("--vehicle", default=None, help="vehicle type to train on (default: the dataset's first)")
     p.add_argument("--checkpoint-dir", default=None, help="default: OUT.ckpt/")
+    p.add_argument("--resume", action="store_true",
+                   help="go on from the checkpoints of an earlier run of the same command (each member's "
+                        "last.pt); with a larger --epochs it trains on; the result is that of one "
+                        "uninterrupted run")
     _span_args(p)
     _train_args(p)
     p.set_defaults(func=cmd_stage2)
@@ -190,7 +194,8 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
           f"(speeds {args.test_speeds} km/h), input {data.input_shape} at {data.fs_hz:g} Hz"
           + (f" with {data.margin} samples of margin each side (start jitter {span.start_jitter_m:g} m)"
              if data.margin else ""))
-    model, hist = train_degree(train, settings=st, checkpoint_dir=ckpt, progress=not args.no_progress)
+    model, hist = train_degree(train, settings=st, checkpoint_dir=ckpt, progress=not args.no_progress,
+                               resume=args.resume)
     met = evaluate_degree(model, test)
     best, val = best_epoch_and_val_accuracy(hist)
     vals = [v for v in (val if isinstance(val, list) else [val]) if v is not None]
