@@ -169,7 +169,7 @@ def test_train_stage2_resumes_an_ensemble_and_trains_on_to_more_epochs(pair_data
     import torch
 
     args = ["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
-            "--ensemble", "2", *SPAN, *COMMON, "--patience", "10"]
+            "--ensemble", "2", *SPAN, *COMMON, "--patience", "10", "--wavelength-method", "spectral_peak"]
     whole, cut = tmp_path / "whole.pt", tmp_path / "cut.pt"
     assert railmon.main([*args, "--out", str(whole), "--epochs", "4"]) == 0
     assert railmon.main([*args, "--out", str(cut), "--epochs", "2"]) == 0  # cut off after 2 epochs
@@ -178,5 +178,6 @@ def test_train_stage2_resumes_an_ensemble_and_trains_on_to_more_epochs(pair_data
     b, meta = load_torch_model(cut, expected_kind="stage2_degree/ca_void")
     for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
         torch.testing.assert_close(x, y, rtol=0, atol=0, msg=k)
+    assert meta.extra["span"]["wavelength_method"] == "spectral_peak"
     last = torch.load(tmp_path / "cut.pt.ckpt" / "member1" / "last.pt", weights_only=False)
     assert last["epoch"] == 4 and last["history"]["epoch"] == [1.0, 2.0, 3.0, 4.0]

@@ -54,6 +54,9 @@ def _span_args(p: argparse.ArgumentParser) -> None:
                         "DATA/corrugation_gain_<vehicle>.json, simulated in ~7 min when absent)")
     p.add_argument("--log-amplitude", type=float, default=None, metavar="A0",
                    help="compress accelerations as sign(x) log(1 + |x| / A0), A0 in m/s^2")
+    p.add_argument("--wavelength-method", default="eemd", choices=("eemd", "spectral_peak"),
+                   help="corrugation: how the wavelength channel is estimated (default eemd; the shipped "
+                        "models use spectral_peak)")
 
 
 def _train_args(p: argparse.ArgumentParser) -> None:
@@ -175,7 +178,7 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
                                 measured_minus_reference=args.measured_minus_reference,
                                 log_amplitude_mps2=args.log_amplitude,
                                 reference_rms_normalise=args.reference_rms_normalise,
-                                gain_normalise=args.gain_normalise)
+                                gain_normalise=args.gain_normalise, wavelength_method=args.wavelength_method)
         vehicle = args.vehicle or _vehicles_of(args.data)[0]
         data = build_degree_data(args.data, args.defect, span, vehicles=[vehicle], workers=args.workers,
                                  progress=not args.no_progress,
