@@ -181,3 +181,30 @@ def test_train_stage2_resumes_an_ensemble_and_trains_on_to_more_epochs(pair_data
     assert meta.extra["span"]["wavelength_method"] == "spectral_peak"
     last = torch.load(tmp_path / "cut.pt.ckpt" / "member1" / "last.pt", weights_only=False)
     assert last["epoch"] == 4 and last["history"]["epoch"] == [1.0, 2.0, 3.0, 4.0]
+
+
+def test_railmon_evaluate_resumes_its_stage2_models_from_checkpoints(pair_dataset, tmp_path):
+    import torch
+
+    def run(name, epochs, *extra):
+        settings = {"span": {"span_length_m": 8.0, "samples": 256},
+                    "settings": {"width": 4, "fc_dims": [16, 8], "epochs": epochs, "patience": 10, "batch_size": 4,
+                                 "transfer_epochs": 1, "ensemble": 2}}
+        return railmon.main(["evaluate", "--report", str(tmp_path), "--degree-data", str(pair_dataset),
+                             "--degree-defects", "ca_void", "--degree-tables", "14", "--degree-test-speeds", "300",
+                             "--degree-transfer-methods", "mfmm", "--degree-settings", json.dumps(settings),
+                             "--degree-models-out", str(tmp_path / name), "--degree-jobs", "2",
+                             "--degree-out", str(tmp_path / f"report_{name}"), "--no-progress", *extra])
+
+    ck = tmp_path / "ckpt"
+    assert run("whole", 4) == 0
+    assert run("cut", 2, "--degree-checkpoints", str(ck)) == 0  # cut off after 2 epochs
+    assert (ck / "ca_void_CRH2" / "member1" / "last.pt").is_file()
+    assert run("cut", 4, "--degree-checkpoints", str(ck), "--degree-resume") == 0
+    for name in ("stage2_ca_void_CRH3.pt", "stage2_ca_void_CRH2.pt"):
+        a, _ = load_torch_model(tmp_path / "whole" / name)
+        b, _ = load_torch_model(tmp_path / "cut" / name)
+        for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+            torch.testing.assert_close(x, y, rtol=0, atol=0, msg=f"{name} {k}")
+    msg = run("nope", 2, "--degree-resume")
+    assert isinstance(msg, str) and "--degree-checkpoints" in msg

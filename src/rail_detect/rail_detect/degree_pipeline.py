@@ -250,20 +250,24 @@ def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | No
     return [m for m, _ in out], [h for _, h in out]
 
 
-def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings, progress: bool = False
+def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings, progress: bool = False,
+                    checkpoint_dirs: Sequence[Path | None] | None = None, resume: bool = False,
                     ) -> Iterator[tuple[nn.Module, dict[str, Any]]]:
     """:func:`train_degree` of each dataset, yielded as each is done; with ``st.jobs > 1`` and an
     ensemble, every (dataset, member) pair goes to one process pool first, so the cores stay busy
-    across datasets (``progress``: joblib reports each finished member)."""
+    across datasets (``progress``: joblib reports each finished member). ``checkpoint_dirs``: one
+    per dataset (members in ``member<i>/``), resumed from with ``resume``."""
+    ckpts = list(checkpoint_dirs) if checkpoint_dirs is not None else [None] * len(trains)
     if not (st.jobs > 1 and st.ensemble > 1 and len(trains) > 1):
-        for t in trains:  # one at a time: a caller saves each before the next trains
-            yield train_degree(t, settings=st)
+        for t, ck in zip(trains, ckpts):  # one at a time: a caller saves each before the next trains
+            yield train_degree(t, settings=st, checkpoint_dir=ck, resume=resume)
         return
     from joblib import Parallel, delayed
 
-    tasks = [(t, replace(st, seed=st.seed + i, ensemble=1, jobs=1)) for t in trains for i in range(st.ensemble)]
+    tasks = [(t, replace(st, seed=st.seed + i, ensemble=1, jobs=1), None if ck is None else ck / f"member{i}")
+             for t, ck in zip(trains, ckpts) for i in range(st.ensemble)]
     out = Parallel(n_jobs=st.jobs, backend="loky", verbose=10 if progress else 0)(
-        delayed(train_degree)(t, settings=s) for t, s in tasks)
+        delayed(train_degree)(t, settings=s, checkpoint_dir=ck, resume=resume) for t, s, ck in tasks)
     for j in range(len(trains)):
         part = out[j * st.ensemble:(j + 1) * st.ensemble]
         yield SeedEnsemble.from_models([m for m, _ in part]).eval(), ensemble_history([h for _, h in part])
@@ -514,8 +518,14 @@ def run_degree_experiments(
     results_path: str | Path | None = None,
     gains: dict[str, Any] | None = None,
     transfer_methods: Iterable[str] | None = None,
+    checkpoint_dir: str | Path | None = None,
+    resume: bool = False,
 ) -> dict[str, Any]:
     """Train and evaluate everything Tables 11-14 and Fig. 14 report; JSON-serialisable results.
+
+    ``checkpoint_dir``: the 4-wheelset stage-2 models (the long phase) keep checkpoints in
+    ``checkpoint_dir/<defect>_<vehicle>/`` (a seed ensemble: ``member<i>/``); with ``resume``
+    a run called again with the same arguments goes on from them (see :func:`fit_degree_model`).
 
     Results layout::
 
@@ -557,6 +567,8 @@ def run_degree_experiments(
     unknown = set(transfer_methods or ()) - set(TRANSFER_METHODS)
     if unknown:
         raise ValueError(f"transfer_methods: unknown {sorted(unknown)}; allowed: {list(TRANSFER_METHODS)}")
+    if resume and checkpoint_dir is None:
+        raise ValueError("resume needs checkpoint_dir (--degree-checkpoints): where the checkpoints are")
     t13_vehicle = table13_vehicle or vehicles[0]
     res: dict[str, Any] = {"table11": {}, "table12": {}, "table13": {}, "table14": {}, "confusion": {},
                            "setup": {"dataset": str(dataset_dir), "vehicles": list(vehicles),
@@ -593,7 +605,9 @@ def run_degree_experiments(
         rate = f"{base_span.sampling_hz or data.fs_hz:g}"
         for v in vehicles:
             _log(f"{defect} {v}: stage 2, 4 wheelsets ({len(train_of[v])} train / {len(test_of[v])} test)", progress)
-        for v, (m4, h4) in zip(vehicles, _train_vehicles([train_of[v] for v in vehicles], st, progress)):
+        ckpts = None if checkpoint_dir is None else [Path(checkpoint_dir) / f"{defect}_{v}" for v in vehicles]
+        for v, (m4, h4) in zip(vehicles, _train_vehicles([train_of[v] for v in vehicles], st, progress,
+                                                         ckpts, resume)):
             models4[defect, v] = m4
             met = evaluate_degree(m4, test_of[v])
             met["best_epoch"], met["val_accuracy"] = best_epoch_and_val_accuracy(h4)

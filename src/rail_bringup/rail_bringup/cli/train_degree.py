@@ -286,6 +286,11 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--degree-no-svm", action="store_true", help="skip the feature-vector SVM row (slow FEA2)")
     p.add_argument("--degree-models-out", default=None,
                    help="also keep the 4-wheelset stage-2 and MFMM stage-3 models in this directory")
+    p.add_argument("--degree-checkpoints", default=None, metavar="DIR",
+                   help="keep checkpoints of the 4-wheelset stage-2 models in DIR/<defect>_<vehicle>/")
+    p.add_argument("--degree-resume", action="store_true",
+                   help="with --degree-checkpoints: go on from them (the same command run again, or with more "
+                        "epochs); the models equal those of one uninterrupted run")
     p.add_argument("--degree-results", nargs="+", default=None,
                    help="write the report from existing degree_results.json file(s) (merged) instead of training")
     p.add_argument("--degree-settings", default=None,
@@ -342,6 +347,8 @@ def evaluate_degree(args: argparse.Namespace) -> int | str:
             settings=DegreeTrainSettings(**st_kw), svm=not args.degree_no_svm, models_out=args.degree_models_out,
             results_path=getattr(args, "degree_results_out", None) or out / "degree_results_partial.json",
             transfer_methods=getattr(args, "degree_transfer_methods", None),
+            checkpoint_dir=getattr(args, "degree_checkpoints", None),
+            resume=bool(getattr(args, "degree_resume", False)),
             progress=not getattr(args, "no_progress", False))
     except (ValueError, FileNotFoundError, TypeError) as exc:
         return f"railmon evaluate: {exc}"
