@@ -231,6 +231,14 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         progress=progress, device=device, num_threads=st.num_threads)
 
 
+def _member_tasks(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | None,
+                  ) -> list[tuple[int, DegreeTrainSettings, Path | None]]:
+    """``(i, settings, checkpoint dir)`` of the ``k`` members of an ensemble: member ``i`` is one
+    network (one process) with seed ``st.seed + i``, checkpointed in ``checkpoint_dir/member<i>``."""
+    return [(i, replace(st, seed=st.seed + i, ensemble=1, jobs=1),
+             None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}") for i in range(k)]
+
+
 def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | None,
                 fit: Any) -> tuple[list[nn.Module], list[dict[str, Any]]]:
     """Run ``fit(i, settings of member i, its checkpoint dir)`` for the ``k`` members of an ensemble.
@@ -239,8 +247,7 @@ def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | No
     With ``st.jobs > 1`` the members run in that many worker processes (joblib's loky backend,
     which also ships the ``fit`` closure and its data).
     """
-    args = [(i, replace(st, seed=st.seed + i, ensemble=1, jobs=1),
-             None if checkpoint_dir is None else Path(checkpoint_dir) / f"member{i}") for i in range(k)]
+    args = _member_tasks(st, k, checkpoint_dir)
     if st.jobs > 1 and k > 1:
         from joblib import Parallel, delayed
 
@@ -264,8 +271,7 @@ def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings, progr
         return
     from joblib import Parallel, delayed
 
-    tasks = [(t, replace(st, seed=st.seed + i, ensemble=1, jobs=1), None if ck is None else ck / f"member{i}")
-             for t, ck in zip(trains, ckpts) for i in range(st.ensemble)]
+    tasks = [(t, s, mck) for t, ck in zip(trains, ckpts) for _, s, mck in _member_tasks(st, st.ensemble, ck)]
     out = Parallel(n_jobs=st.jobs, backend="loky", verbose=10 if progress else 0)(
         delayed(train_degree)(t, settings=s, checkpoint_dir=ck, resume=resume) for t, s, ck in tasks)
     for j in range(len(trains)):
