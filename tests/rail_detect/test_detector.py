@@ -227,7 +227,7 @@ def test_support_windows_wait_for_the_wheel_rule_to_judge_every_wheelset(models)
     the support windows they cover: the windows wait (up to wheel_wait_m) for the wheel-flat rule
     to judge every wheelset past them, and then the flat wheelset does not vote."""
     rng = np.random.default_rng(4)
-    recs = pass_over({}, 'fea2', 10, 5.0, rng)
+    recs = pass_over({}, 'fea2', 20, 5.0, rng)  # the track stream passes the cells' horizon
     for r in recs:  # wheelsets 1, 2 and 3 call cells 3-4 CA: 3 of 4 votes
         if r.wheelset in (1, 2, 3) and 1015.0 <= r.mileage_start_m < 1025.0:
             r.values[:] = -5.0 + 0.3 * rng.standard_normal(r.values.size)
@@ -286,3 +286,56 @@ def test_feature_windows_lost_on_the_way_are_counted(models):
     run(det, lost)
     assert det.windows_missing == 3
     assert 'fea1 window(s) of wheelset 4 missing before 1040.0 m' in det.last_error
+
+
+def _healthy_wheel_records(start_m: float, end_m: float, record_m: float = 50.0):
+    """Each wheel's revolutions in records of ``record_m``, as the features node sends them."""
+    out = []
+    period = 2.7 / SPEED_MPS
+    for a in np.arange(start_m, end_m, record_m):
+        mil = a + 2.7 * np.arange(int(record_m // 2.7))
+        for w in (1, 2, 3, 4):
+            for side in ('left', 'right'):
+                out.append(WheelRevolutions(wheelset=w, side=side, revolution_period_s=period,
+                                            mileage_m=mil, rms=np.full(mil.size, 5.0),
+                                            crest_factor=np.full(mil.size, 2.1),
+                                            wfi=np.full(mil.size, 5.5)))
+    return out
+
+
+def _feed(det, items):
+    latest = {}
+    for it in items:
+        got = (det.on_wheel_revolutions(it) if isinstance(it, WheelRevolutions)
+               else det.on_track_features(it))
+        for d in got:
+            latest[d.defect_id] = d
+    for d in det.flush():
+        latest[d.defect_id] = d
+    return sorted((d.defect_type, d.mileage_start_m, d.mileage_end_m, d.severity_level)
+                  for d in latest.values())
+
+
+def test_reports_do_not_depend_on_how_the_two_input_topics_interleave(models):
+    """Track windows and wheel records come on two topics. A detector that has fallen behind takes
+    one message from each in turn, so the wheel records (a few long ones) get far ahead of the
+    track windows (many short ones); the cells' horizons must follow the track windows, or a
+    dip cell is judged on one wheelset and lost (seen in the demo on a loaded machine)."""
+    rng = np.random.default_rng(8)
+    supp = pass_over({12: 'ca_mortar_disengagement', 13: 'ca_mortar_disengagement'}, 'fea2', 40,
+                     5.0, rng)
+    track = sorted(supp + _dip_records({3: 90.0}, n_cells=40), key=lambda r: r.mileage_end_m)
+    wheels = _healthy_wheel_records(990.0, 1240.0)
+    # in publication order: each wheel record once the track windows up to its end are out
+    in_order = sorted([(r.mileage_end_m, 0, i, r) for i, r in enumerate(track)]
+                      + [(float(w.mileage_m[-1]), 1, i, w) for i, w in enumerate(wheels)],
+                      key=lambda e: e[:3])
+    expected = _feed(StreamingDetector(models), [e[3] for e in in_order])
+    assert [(t, a) for t, a, _, _ in expected] == [('ca_mortar_disengagement', 1060.0),
+                                                    ('dipped_joint', 1015.0)]
+    # backed up: taken in turn, one of each topic, so every wheel record comes early
+    turns = []
+    for i in range(max(len(track), len(wheels))):
+        turns += [x[i] for x in (wheels, track) if i < len(x)]
+    assert _feed(StreamingDetector(models), turns) == expected
+    assert _feed(StreamingDetector(models), wheels + track) == expected

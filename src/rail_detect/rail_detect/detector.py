@@ -192,6 +192,9 @@ class StreamingDetector:
         self._wheel_judged_m: dict[int, float] = {}          # wheelset -> judged up to (m)
         self._count = 0
         self.latest_mileage_m = math.nan
+        # the track-feature stream's own front: the horizons of track cells run on it, since
+        # wheel records (another topic) can arrive far ahead of it when the inputs back up
+        self.track_mileage_m = math.nan
         self.latest_stamp_ns = 0
         self.vehicle_id = ''
         self.vehicle_type = ''
@@ -222,6 +225,8 @@ class StreamingDetector:
     def on_track_features(self, vec: TrackFeatureVector) -> list[Defect]:
         """Consume one window record; returns the reports (new or updated) it causes."""
         self._note(vec.stamp_ns, vec.mileage_end_m, vec.vehicle_id, vec.vehicle_type)
+        if math.isnan(self.track_mileage_m) or vec.mileage_end_m > self.track_mileage_m:
+            self.track_mileage_m = float(vec.mileage_end_m)
         if math.isfinite(vec.speed_mps) and vec.speed_mps > 0:
             self._speed_mps = float(vec.speed_mps)
         fs = vec.feature_set
@@ -406,7 +411,7 @@ class StreamingDetector:
 
     def _expire_corr_cells(self) -> None:
         hop = self.config.corrugation_hop_m
-        limit = _cell_key(self.latest_mileage_m - self.config.horizon_m, hop)
+        limit = _cell_key(self.track_mileage_m - self.config.horizon_m, hop)
         for key in [k for k in self._corr_cells if k < limit]:
             self._decide_corr_cell(key)
 
@@ -425,7 +430,7 @@ class StreamingDetector:
         cell.results[vec.wheelset] = p2p
         if len(cell.results) >= self.config.n_wheelsets:
             self._judge_dip_cell(key, self._dip_cells.pop(key))
-        limit = _cell_key(self.latest_mileage_m - self.config.horizon_m, hop)
+        limit = _cell_key(self.track_mileage_m - self.config.horizon_m, hop)
         for k in [k for k in self._dip_cells if k < limit]:
             self._judge_dip_cell(k, self._dip_cells.pop(k))
         return self._release_dips()
@@ -456,7 +461,7 @@ class StreamingDetector:
     def _past_horizon(self, end_m: float) -> bool:
         """True when the stream is ``horizon_m`` beyond ``end_m`` (no corrugation verdict
         will come any more, e.g. fea1 is not produced)."""
-        return end_m < self.latest_mileage_m - self.config.horizon_m
+        return end_m < self.track_mileage_m - self.config.horizon_m
 
     def _release_support(self, final: bool = False) -> list[Defect]:
         """Pass fea2 windows to the span tracker once the corrugation over them is decided.
@@ -485,7 +490,7 @@ class StreamingDetector:
                 keep.append(res)  # the dip rule has not judged this cell yet
                 continue
             if (not final and judged < res.mileage_end_m
-                    and res.mileage_end_m > self.latest_mileage_m - self.config.wheel_wait_m):
+                    and res.mileage_end_m > self.track_mileage_m - self.config.wheel_wait_m):
                 keep.append(res)  # the wheel-flat rule has not judged every wheelset here yet
                 continue
             ringing = key in self._dip_uniform or key not in self._dip_keys and any(
