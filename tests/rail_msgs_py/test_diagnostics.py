@@ -63,3 +63,74 @@ def test_updater_publishes_named_statuses_on_diagnostics():
         node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+class _FakeNode:
+    """The parts of an rclpy node the Updater uses, with a clock the test sets (ns)."""
+
+    def __init__(self) -> None:
+        self.clock_ns = 0
+        self.published: list = []
+        self._params: dict = {}
+
+    def has_parameter(self, name):
+        return name in self._params
+
+    def declare_parameter(self, name, value):
+        self._params[name] = value
+
+    def get_parameter(self, name):
+        return type('P', (), {'value': self._params[name]})()
+
+    def create_publisher(self, _cls, _topic, _qos):
+        return type('Pub', (), {'publish': lambda _s, m: self.published.append(m)})()
+
+    def create_timer(self, _period, _cb):
+        return object()  # a timer on the node's clock; the test never lets it fire
+
+    def get_name(self):
+        return 'features'
+
+    def get_clock(self):
+        node = self
+
+        class _Time:
+            nanoseconds = node.clock_ns
+
+            def to_msg(self):
+                from builtin_interfaces.msg import Time
+                return Time(sec=node.clock_ns // 10**9, nanosec=node.clock_ns % 10**9)
+
+        return type('C', (), {'now': lambda _s: _Time()})()
+
+
+def test_updater_keeps_publishing_in_wall_time_once_the_clock_stops():
+    pytest.importorskip('diagnostic_msgs')
+    node = _FakeNode()
+    counts = {'blocks_processed': 0}
+    up = diag.Updater(node, period=1.0)
+    up.add('pipeline', lambda s: s.summary(diag.OK, 'processing').add('blocks_processed', counts['blocks_processed']))
+    node.published.clear()
+    wall = [100.0]
+    # the clock moves (a simulated run): the timer's job, never the wall-time fallback
+    for i in range(30):
+        node.clock_ns = (i + 1) * 10**8
+        wall[0] += 0.2
+        assert not up.update_if_clock_stopped(wall=lambda: wall[0])
+    assert node.published == []
+    # the run ends: /clock stops, the node still finishes its queue
+    counts['blocks_processed'] = 237
+    sent = []
+    for _ in range(20):  # 4 s of wall time, polled every 0.2 s
+        wall[0] += 0.2
+        sent.append(up.update_if_clock_stopped(wall=lambda: wall[0]))
+    assert sum(sent) == 4  # once per period of standing still: after 1, 2, 3 and 4 s
+    assert sent.index(True) == 4
+    last = node.published[-1].status[0]
+    assert [(kv.key, kv.value) for kv in last.values] == [('blocks_processed', '237')]
+    assert last.name == 'features: pipeline'
+    assert node.published[-1].header.stamp.sec == 3  # stamped with the frozen clock
+    # the clock moves again: back to the timer
+    node.clock_ns += 10**8
+    wall[0] += 5.0
+    assert not up.update_if_clock_stopped(wall=lambda: wall[0])

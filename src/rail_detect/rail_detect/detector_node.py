@@ -254,6 +254,8 @@ class DetectorNode(Node):
         for k, v in det.windows_seen.items():
             status.add(f'{k}_records', v)
         status.add('windows_missing', det.windows_missing)
+        status.add('windows_rejected', det.windows_rejected)
+        status.add('bad_messages', self.bad_messages)
         status.add('reports_published', self.published)
         status.add('latest_mileage_m', '' if math.isnan(det.latest_mileage_m)
                    else f'{det.latest_mileage_m:.1f}')
@@ -266,7 +268,14 @@ def main(args: list[str] | None = None) -> int:
     rc = 0
     try:
         node = DetectorNode()
-        rclpy.spin(node)
+        # once /clock stops (end of a run or a replay) the diagnostics go on in wall time, so
+        # the counts of the last inputs taken in are published
+        from rclpy.executors import SingleThreadedExecutor
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
+            node.updater.update_if_clock_stopped()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, FileNotFoundError) as exc:  # ModelFileError is a ValueError

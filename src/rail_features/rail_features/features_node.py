@@ -282,9 +282,11 @@ def main(args: list[str] | None = None) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         # a bounded wait: with use_sim_time and no /clock no timer wakes the executor, and
-        # Python delivers Ctrl-C / SIGTERM only between waits
+        # Python delivers Ctrl-C / SIGTERM only between waits; once /clock stops (end of a run
+        # or a replay) the diagnostics go on in wall time, so the last counts are published
         while True:
             executor.spin_once(timeout_sec=0.2)
+            node.updater.update_if_clock_stopped()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, FileNotFoundError) as exc:

@@ -99,6 +99,8 @@ class Updater:
                                           qos.DIAGNOSTICS.to_rclpy())
         self._tasks: list[tuple[str, Task]] = []
         self._timer = node.create_timer(self.period, self.update)
+        self._wall_at_publish = -float('inf')
+        self._clock_seen: tuple[int, float] | None = None  # (clock ns, wall s when first seen)
 
     def add(self, name: str, task: Task) -> None:
         """Add a task; publishes ``OK  Node starting up`` for it at once."""
@@ -121,6 +123,26 @@ class Updater:
         return statuses
 
     force_update = update
+
+    def update_if_clock_stopped(self, wall: Callable[[], float] = time.monotonic) -> bool:
+        """Publish now if the node's clock has stood still for a period of wall time.
+
+        The timer runs on the node's clock. With ``use_sim_time`` that is ``/clock``, which stops
+        at the end of a replay or a simulated run, and the timer with it, so the node's last
+        counts would never reach ``/diagnostics``. A node's own loop calls this every so often;
+        while its clock stands still it publishes once per ``period`` of wall time (stamped with
+        the frozen clock), and never while the clock moves. Returns whether it published.
+        """
+        now_wall = wall()
+        clock_ns = self._node.get_clock().now().nanoseconds
+        if self._clock_seen is None or self._clock_seen[0] != clock_ns:
+            self._clock_seen = (clock_ns, now_wall)
+            return False
+        if now_wall - self._clock_seen[1] < self.period or now_wall - self._wall_at_publish < self.period:
+            return False
+        self.update()
+        self._wall_at_publish = now_wall
+        return True
 
     def broadcast(self, level: int, message: str) -> None:
         """Publish one status per task, all with the given level and message."""

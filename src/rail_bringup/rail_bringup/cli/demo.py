@@ -22,7 +22,7 @@ import math
 import time
 from datetime import datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import yaml
 
@@ -142,6 +142,43 @@ def write_reference_bag(scenario: Any, path: Path, chunk_s: float = 0.1) -> int:
     return n
 
 
+def _int(values: Mapping[str, str], key: str) -> int | None:
+    try:
+        return int(values[key])
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
+def pipeline_drained(statuses: Mapping[str, Mapping[str, str]], simulator: str = 'simulator',
+                     features: str = 'features', detector: str = 'detector') -> bool:
+    """Whether the graph has taken in the whole run, judged from the nodes' latest /diagnostics.
+
+    ``statuses``: status name (``"<node>: <task>"``) -> its key-value pairs. True when the
+    features node has received every block the simulator published (its final
+    ``blocks_published``), has no block queued and has processed, dropped or refused each one,
+    and the detector has seen every feature message the features node published (refused
+    windows count as seen; lost ones show in ``windows_missing``, undecodable ones in
+    ``bad_messages``). A quiet spell alone is no
+    such sign: on a loaded machine the features node can fall seconds behind between reports.
+    """
+    sim = statuses.get(f'{simulator}: stream', {})
+    fe = statuses.get(f'{features}: pipeline', {})
+    det = statuses.get(f'{detector}: input', {})
+    published = _int(sim, 'blocks_published')
+    received = _int(fe, 'blocks_received')
+    done = [_int(fe, k) for k in ('blocks_processed', 'blocks_dropped', 'blocks_rejected')]
+    queued = _int(fe, 'queue_depth')
+    track_out = _int(fe, 'track_features_published')
+    wheel_out = _int(fe, 'wheel_revolutions_published')
+    seen = [_int(det, f'{k}_records') for k in ('fea1', 'fea2', 'indices')]
+    wheel_seen = _int(det, 'wheel_records')
+    missing = (_int(det, 'windows_missing') or 0) + (_int(det, 'bad_messages') or 0)
+    if None in (published, received, queued, track_out, wheel_out, wheel_seen) or None in done + seen:
+        return False
+    return (received >= published > 0 and queued == 0 and sum(done) >= received
+            and sum(seen) + missing >= track_out and wheel_seen >= wheel_out)
+
+
 def cmd_demo(args: argparse.Namespace) -> int | str:
     share = share_dir()
     nodes_missing = missing_executables(
@@ -217,7 +254,10 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     reports: dict[str, Any] = {}
     truth: list[Any] = []
 
+    report_messages = [0]
+
     def on_report(msg: Any) -> None:
+        report_messages[0] += 1
         d = defect_from_msg(msg)
         key = d.defect_id or f'{len(reports)}'
         old = reports.get(key)
@@ -228,12 +268,14 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
 
     node.create_subscription(DefectReport, topics.DEFECTS, on_report, qos.LATCHED.to_rclpy())
     warnings: dict[str, tuple[int, str]] = {}  # status name -> latest non-OK (level, message)
+    statuses: dict[str, dict[str, str]] = {}  # status name -> its latest key-value pairs
 
     def on_diagnostics(msg: Any) -> None:
         for st in msg.status:
             level = st.level[0] if isinstance(st.level, (bytes, bytearray)) else int(st.level)
             if level != 0:
                 warnings[st.name] = (level, st.message)
+            statuses[st.name] = {kv.key: kv.value for kv in st.values}
 
     node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics,
                              qos.DIAGNOSTICS.to_rclpy())
@@ -304,16 +346,32 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
                 rc = 1
                 print(f'railmon demo: simulator failed with exit code {sim_rc}; '
                       f'see {log_dir / "simulator.log"}')
-        # let the features and the detector finish the last windows
-        last = [len(reports)]
+        # let the features node and the detector take in the rest of the run (on a loaded
+        # machine they can be many seconds behind the simulator), then the last reports settle
+        if rc == 0:
+            last: list[Any] = [None]
 
-        def settled() -> bool:
-            spin(1.5)
-            done = len(reports) == last[0]
-            last[0] = len(reports)
-            return done
+            def settled() -> bool:
+                spin(1.0)
+                if {n for n in graph.exited() if n != 'simulator'}:
+                    return True
+                now = (report_messages[0], repr(sorted(statuses.items())))
+                done = pipeline_drained(statuses) and now == last[0]
+                last[0] = now
+                return done
 
-        wait_until(settled, timeout=30.0, interval=0.0)
+            t0 = time.monotonic()
+            if not wait_until(settled, timeout=args.timeout, interval=0.0):
+                rc = 1
+                print(f'railmon demo: the features and detector nodes had not taken in the whole '
+                      f'run after {args.timeout:g} s; the reports below are partial')
+            dead = {n: c for n, c in graph.exited().items() if n != 'simulator'}
+            if dead:
+                rc = 1
+                print(f'railmon demo: node(s) exited early: {dead}; logs in {log_dir}')
+            elif time.monotonic() - t0 > 10.0:
+                print(f'railmon demo: the graph took {time.monotonic() - t0:.0f} s more to take in '
+                      'the run (a loaded machine)')
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
