@@ -54,3 +54,14 @@ def test_node_names_can_be_given() -> None:
     st = {k.replace('detector', 'det0'): v for k, v in _statuses().items()}
     assert not pipeline_drained(st)
     assert pipeline_drained(st, detector='det0')
+
+
+def test_blocks_lost_on_the_way_are_given_up_on_only_when_allowed() -> None:
+    st = _statuses(fe={'blocks_received': 217, 'blocks_processed': 217})
+    assert not pipeline_drained(st)
+    assert pipeline_drained(st, allow_lost=True)
+    # but never while blocks are queued or feature messages unread
+    assert not pipeline_drained(_statuses(fe={'blocks_received': 217, 'blocks_processed': 210,
+                                              'queue_depth': 7}), allow_lost=True)
+    assert not pipeline_drained(_statuses(fe={'blocks_received': 217, 'blocks_processed': 217},
+                                          det={'fea2_records': 700}), allow_lost=True)

@@ -150,7 +150,8 @@ def _int(values: Mapping[str, str], key: str) -> int | None:
 
 
 def pipeline_drained(statuses: Mapping[str, Mapping[str, str]], simulator: str = 'simulator',
-                     features: str = 'features', detector: str = 'detector') -> bool:
+                     features: str = 'features', detector: str = 'detector',
+                     allow_lost: bool = False) -> bool:
     """Whether the graph has taken in the whole run, judged from the nodes' latest /diagnostics.
 
     ``statuses``: status name (``"<node>: <task>"``) -> its key-value pairs. True when the
@@ -160,6 +161,8 @@ def pipeline_drained(statuses: Mapping[str, Mapping[str, str]], simulator: str =
     windows count as seen; lost ones show in ``windows_missing``, undecodable ones in
     ``bad_messages``). A quiet spell alone is no
     such sign: on a loaded machine the features node can fall seconds behind between reports.
+    ``allow_lost``: blocks that never reached the features node (lost in transport) do not
+    count; the caller passes it once ``blocks_received`` has stood still for a while.
     """
     sim = statuses.get(f'{simulator}: stream', {})
     fe = statuses.get(f'{features}: pipeline', {})
@@ -175,7 +178,8 @@ def pipeline_drained(statuses: Mapping[str, Mapping[str, str]], simulator: str =
     missing = (_int(det, 'windows_missing') or 0) + (_int(det, 'bad_messages') or 0)
     if None in (published, received, queued, track_out, wheel_out, wheel_seen) or None in done + seen:
         return False
-    return (received >= published > 0 and queued == 0 and sum(done) >= received
+    return ((received >= published > 0 or allow_lost and received > 0) and queued == 0
+            and sum(done) >= received
             and sum(seen) + missing >= track_out and wheel_seen >= wheel_out)
 
 
@@ -350,13 +354,19 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         # machine they can be many seconds behind the simulator), then the last reports settle
         if rc == 0:
             last: list[Any] = [None]
+            received = [None, time.monotonic()]  # features' blocks_received, since when
 
             def settled() -> bool:
                 spin(1.0)
                 if {n for n in graph.exited() if n != 'simulator'}:
                     return True
+                got = statuses.get('features: pipeline', {}).get('blocks_received')
+                if got != received[0]:
+                    received[:] = [got, time.monotonic()]
+                # blocks the features node has not received for 10 s are lost on the way
+                lost_ok = time.monotonic() - received[1] > 10.0
                 now = (report_messages[0], repr(sorted(statuses.items())))
-                done = pipeline_drained(statuses) and now == last[0]
+                done = pipeline_drained(statuses, allow_lost=lost_ok) and now == last[0]
                 last[0] = now
                 return done
 
@@ -365,6 +375,11 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
                 rc = 1
                 print(f'railmon demo: the features and detector nodes had not taken in the whole '
                       f'run after {args.timeout:g} s; the reports below are partial')
+            sent = statuses.get('simulator: stream', {}).get('blocks_published')
+            got = statuses.get('features: pipeline', {}).get('blocks_received')
+            if sent is not None and got is not None and got != sent:
+                print(f'railmon demo: the features node received {got} of the {sent} blocks the '
+                      'simulator published (the rest were lost on the way)')
             dead = {n: c for n, c in graph.exited().items() if n != 'simulator'}
             if dead:
                 rc = 1
