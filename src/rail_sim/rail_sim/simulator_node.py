@@ -18,7 +18,8 @@ wait_for_subscribers : int
     Before streaming, wait (up to ``wait_timeout_s``) until this many subscribers are matched
     on the acceleration topic, so a graph started together loses no block (default 0).
 wait_timeout_s : float
-    Longest wait for the subscribers (s, default 10).
+    Longest wait for the subscribers (s, default 10); at the end of the track, also the
+    longest wait for every reliable subscriber to acknowledge the last blocks.
 
 Publishes ``/rail/axlebox/acceleration``, ``/rail/sim/ground_truth`` (transient local, once),
 ``/clock`` (simulated time; the rest of the graph runs with ``use_sim_time``) and
@@ -146,7 +147,12 @@ class SimulatorNode(Node):
         self.get_logger().info(f'end of track: {self.blocks} blocks, '
                                f'{self.sim_time_s:.2f} s simulated in '
                                f'{time.monotonic() - self.wall_start:.2f} s')
-        # give subscribers a moment to take the last blocks from the history
+        # a slow subscriber may not have every block yet (large messages go out in fragments):
+        # leaving now would lose the rest, so wait for the reliable readers' acknowledgements
+        from rclpy.duration import Duration
+        if not self.pub.wait_for_all_acked(Duration(seconds=self.wait_timeout_s)):
+            self.get_logger().warning(f'not every subscriber acknowledged the last blocks within '
+                                      f'{self.wait_timeout_s:g} s; leaving anyway')
         end = time.monotonic() + 0.5
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
