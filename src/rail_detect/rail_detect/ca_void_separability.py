@@ -13,11 +13,11 @@ of all wheelsets it reports
   adds at the same start ``s`` (realisation A);
 * **spread** ``||x_B(s, L) - x_A(s, L)|| / ||x_A(s, L)||``: what another track realisation changes
   in the same void;
-* a **template reading**: each void of realisation B, starting half a grid step off the grid, is
-  read as the length of its nearest input of realisation A over every grid start and every shift
-  of the span within the models' start uncertainty (``start_jitter_m``). It knows the vehicle,
-  the speed and the physics exactly; what it gets wrong, lengths that look alike at some other
-  place in the slab, bounds what any reader of these inputs can do at this resolution.
+* a **template reading**: each void starting half a grid step off the grid is read as the length
+  of its nearest input of realisation A over every grid start and every shift of the span within
+  the models' start uncertainty (``start_jitter_m``). It knows the vehicle, the speed and the
+  physics exactly. Read on realisation A itself, what it gets wrong are lengths that look alike
+  at another place in the slab; read on realisation B, the track realisation adds its spread.
 
 ``python -m rail_detect.ca_void_separability --out DIR`` writes ``separability.json``,
 ``separability.md`` and ``separability.png``.
@@ -216,25 +216,34 @@ def analyse(cfg: SeparabilityConfig, models_dir: str | Path | None = None, worke
     off = cfg.starts(cfg.start_step_m / 2)
     xa = void_inputs(cfg, seed_a, grid, span, workers, progress, desc=f"voids, seed {seed_a}")
     xb = void_inputs(cfg, seed_b, grid, span, workers, progress, desc=f"voids, seed {seed_b}")
+    xqa = void_inputs(cfg, seed_a, off, span, workers, progress, desc=f"voids off the grid, seed {seed_a}")
     xq = void_inputs(cfg, seed_b, off, span, workers, progress, desc=f"voids off the grid, seed {seed_b}")
     contrast = relative_difference(xa[:, :-1], xa[:, 1:], margin, samples)
     spread = relative_difference(xa, xb, margin, samples)
     nl = len(lengths)
     templates = xa.reshape(-1, *xa.shape[2:])
     t_len = np.tile(lengths, len(grid))
-    read = template_read(xq.reshape(-1, *xq.shape[2:]), templates, t_len, margin, samples, progress)
-    read = read.reshape(len(off), nl)
-    err_classes = np.rint((read - lengths[None]) / (lengths[1] - lengths[0])).astype(int)
+    step = lengths[1] - lengths[0] if nl > 1 else 1.0
+
+    def reading(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r = template_read(x.reshape(-1, *x.shape[2:]), templates, t_len, margin, samples, progress)
+        r = r.reshape(len(off), nl)
+        return r, np.rint((r - lengths[None]) / step).astype(int)
+
+    read_same, err_same = reading(xqa)
+    read, err_classes = reading(xq)
     return {"config": {**{k: v for k, v in vars(cfg).items() if k != "lengths_m"},
                        "lengths_m": lengths.tolist(), "seeds": list(cfg.seeds)},
             "span": span.to_dict(), "starts_m": grid.tolist(), "query_starts_m": off.tolist(),
             "starts_in_slab_m": np.mod(grid, SLAB_PITCH_M).tolist(),
             "contrast": contrast.tolist(), "spread": spread.tolist(), "template_read_m": read.tolist(),
             "template_error_classes": err_classes.tolist(),
-            "summary": _summary(contrast, spread, err_classes, lengths)}
+            "template_read_same_m": read_same.tolist(), "template_error_classes_same": err_same.tolist(),
+            "summary": _summary(contrast, spread, err_classes, err_same, lengths)}
 
 
-def _summary(contrast: np.ndarray, spread: np.ndarray, err: np.ndarray, lengths: np.ndarray) -> dict[str, Any]:
+def _summary(contrast: np.ndarray, spread: np.ndarray, err: np.ndarray, err_same: np.ndarray,
+             lengths: np.ndarray) -> dict[str, Any]:
     per_pair_spread = np.maximum(spread[:, :-1], spread[:, 1:])
     return {"contrast_median": float(np.median(contrast)),
             "contrast_min": float(contrast.min()),
@@ -246,6 +255,8 @@ def _summary(contrast: np.ndarray, spread: np.ndarray, err: np.ndarray, lengths:
             "template_exact": int((err == 0).sum()),
             "template_within_one": int((np.abs(err) <= 1).sum()),
             "template_cases": int(err.size),
+            "template_same_exact": int((err_same == 0).sum()),
+            "template_same_within_one": int((np.abs(err_same) <= 1).sum()),
             "template_exact_per_length": {f"{L:g}": int((err[:, i] == 0).sum()) for i, L in enumerate(lengths)}}
 
 
@@ -265,14 +276,16 @@ def _markdown(res: dict[str, Any]) -> str:
              f"| spread between the two realisations, median (max) | {s['spread_median']:.1%} ({s['spread_max']:.1%}) |",
              f"| neighbouring pairs with contrast below 10 % | {s['pairs_below_10_percent']} of {s['pairs']} |",
              f"| neighbouring pairs with contrast below the realisations' spread | {s['pairs_below_spread']} of {s['pairs']} |",
-             f"| template reading of realisation B off the grid: exact | {s['template_exact']} of {s['template_cases']} |",
+             f"| template reading off the grid, realisation A (the templates' own track): exact | {s['template_same_exact']} of {s['template_cases']} |",
+             f"| ... within one class | {s['template_same_within_one']} of {s['template_cases']} |",
+             f"| template reading off the grid, realisation B: exact | {s['template_exact']} of {s['template_cases']} |",
              f"| ... within one class | {s['template_within_one']} of {s['template_cases']} |", "",
              "Contrast (%) by void start (rows, m into the slab) and the shorter length of each pair (columns, m):", "",
              "| start in slab | " + " | ".join(f"{L:g}" for L in lengths[:-1]) + " |",
              "|---|" + "---|" * (len(lengths) - 1)]
     for i, s0 in enumerate(res["starts_in_slab_m"]):
         lines.append(f"| {s0:.3f} | " + " | ".join(f"{100 * v:.0f}" for v in contrast[i]) + " |")
-    lines += ["", "Template reading, exact per length (of "
+    lines += ["", "Template reading of realisation B, exact per length (of "
               f"{len(res['query_starts_m'])} starts): "
               + ", ".join(f"{k} m: {v}" for k, v in s["template_exact_per_length"].items()), ""]
     return "\n".join(lines)
@@ -285,13 +298,14 @@ def _plot(res: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     lengths = np.asarray(res["config"]["lengths_m"])
-    contrast = 100 * np.asarray(res["contrast"])
-    starts = np.asarray(res["starts_in_slab_m"])
+    # rows in the order of the start within the slab (the grid wraps at the slab joint)
+    order = np.argsort(np.asarray(res["starts_in_slab_m"]))
+    contrast = 100 * np.asarray(res["contrast"])[order]
+    starts = np.asarray(res["starts_in_slab_m"])[order]
     half = res["config"]["start_step_m"] / 2
     rows = (starts[0] - half, starts[-1] + half)
     dl = (lengths[1] - lengths[0]) / 2 if lengths.size > 1 else 0.1625
-    err = np.asarray(res["template_error_classes"])
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
+    fig, axes = plt.subplots(1, 3, figsize=(17, 4.8), constrained_layout=True)
     im = axes[0].imshow(contrast, aspect="auto", origin="lower", cmap="viridis", vmin=0,
                         vmax=min(100, float(np.percentile(contrast, 95))),
                         extent=(lengths[0] - dl, lengths[-2] + dl, *rows))
@@ -299,11 +313,14 @@ def _plot(res: dict[str, Any], path: Path) -> None:
     axes[0].set_xlabel("void length L_i (m)")
     axes[0].set_ylabel("void start in the slab (m)")
     axes[0].set_title("||x(L_i+1) - x(L_i)|| / ||x(L_i)||")
-    im2 = axes[1].imshow(err, aspect="auto", origin="lower", cmap="coolwarm", vmin=-3, vmax=3,
-                         extent=(lengths[0] - dl, lengths[-1] + dl, *rows))
-    fig.colorbar(im2, ax=axes[1], label="template reading error (classes)")
-    axes[1].set_xlabel("void length (m)")
-    axes[1].set_title("nearest template over starts and shifts")
+    seeds = res["config"]["seeds"]
+    for ax, key, what in ((axes[1], "template_error_classes_same", f"the templates' track (seed {seeds[0]})"),
+                          (axes[2], "template_error_classes", f"another track (seed {seeds[1]})")):
+        im2 = ax.imshow(np.asarray(res[key])[order], aspect="auto", origin="lower", cmap="coolwarm", vmin=-3, vmax=3,
+                        extent=(lengths[0] - dl, lengths[-1] + dl, *rows))
+        ax.set_xlabel("void length (m)")
+        ax.set_title(f"nearest template, voids off the grid on {what}", fontsize=9)
+    fig.colorbar(im2, ax=list(axes[1:]), label="template reading error (classes)")
     c = res["config"]
     fig.suptitle(f"CA voids, {c['vehicle']} at {c['speed_kmh']:g} km/h")
     fig.savefig(path, dpi=110)
