@@ -131,3 +131,46 @@ def test_rigid_slab_modes_are_bounce_pitch_roll_whatever_basis_eigh_returns(monk
     np.testing.assert_allclose(s[[0, 2, 3], 1] / off, s[0, 1] / off[0], rtol=1e-6)
     np.testing.assert_allclose(s[:, 2][[0, 2, 3]] / y[[0, 2, 3]], s[0, 2] / y[0], rtol=1e-6)
     assert s[2, 1] > 0 and s[2, 2] > 0
+
+
+def test_a_slab_with_a_void_keeps_the_intact_support_outside_it():
+    """A slab that gets a void must not change its support anywhere else: the voided slab's
+    matrices are the intact slab's minus the lost share of the voided elements, exactly linear in
+    the support weight (intact slabs were once integrated on the coarse grid, whose support
+    differs from the fine one's, so every voided slab also changed grids)."""
+    p = TrackParameters()
+    K0, C0, _, void0 = SlabLibrary(p).for_slab(5)
+    assert not void0
+    x0 = 5 * p.slab.pitch_m
+
+    def voided(keep):
+        lib = SlabLibrary(p, lambda x, y: np.where((x >= x0 + 3.5) & (x < x0 + 3.825), keep, 1.0))
+        K, C, _, void = lib.for_slab(5)
+        assert void
+        return K, C
+
+    K_void, C_void = voided(0.0)
+    assert np.abs(K_void - K0).max() > 1e-3 * np.abs(K0 - np.diag(np.diag(K0))).max()
+    for keep in (0.9, 0.999):
+        K, C = voided(keep)
+        np.testing.assert_allclose(K - K0, (1 - keep) * (K_void - K0), rtol=0, atol=1e-11 * np.abs(K0).max())
+        np.testing.assert_allclose(C - C0, (1 - keep) * (C_void - C0), rtol=0, atol=1e-11 * np.abs(C0).max())
+
+
+def test_a_nearly_full_void_differs_from_its_healthy_twin_by_its_lost_support_alone():
+    """Axle-box response against the healthy twin: a 0.325 m void keeping 99.9 % of its mortar
+    differs 1000 times less than the full void (linear in the lost support), not by a fixed
+    offset from the slab's support grid."""
+    from rail_sim.simulate import SimulationConfig, simulate
+
+    base = dict(vehicle='CRH3', speed_kmh=300.0, length_m=30.0, start_m=30.0, psd='chinese_hsr',
+                irregularity_seed=101)
+    ref = simulate(SimulationConfig(**base)).acc_vertical
+
+    def diff(residual):
+        void = dict(type='ca_mortar_disengagement', start_m=36.0, length_m=0.325, residual_stiffness=residual)
+        return np.linalg.norm(simulate(SimulationConfig(**base, defects=(void,))).acc_vertical - ref)
+
+    full, nearly = diff(0.0), diff(0.999)
+    assert full > 1.0
+    assert nearly < 3e-3 * full

@@ -13,7 +13,8 @@ slabs that starts at a slab joint (global mileage ``x0_m``). Inside it:
 * each slab is a free-free Kirchhoff plate expanded in products of free-free beam functions (Zhai's choice:
   rigid translation/rotation plus the free-free bending shapes in x and y), reduced to its mass-normalised
   plate modes, plus one rigid lateral translation. The CA mortar is a grid of discrete support springs
-  (coarse 20 x 10 per slab, fine 100 x 40 under slabs with a void); a voided element carries no force.
+  (100 x 40 per slab, under every slab, so a healthy twin differs from a voided run by the void
+  alone); a voided element carries no force.
   Because the mortar is linear the support grid enters as the exact modal matrices
   ``Psi_e^T diag(k_e A_e) Psi_e`` (and the same for damping), so the fine grid costs nothing per step;
 * the base is rigid.
@@ -368,7 +369,7 @@ class TrackSegment:
     slab_mass: np.ndarray       # (n_slabs, ns)
     slab_global: np.ndarray     # (n_slabs,) global slab index
     loose: np.ndarray           # (nl, 3): local fastener index, rail, degree
-    slab_void: np.ndarray       # (n_slabs,) bool: slab has a void (fine grid)
+    slab_void: np.ndarray       # (n_slabs,) bool: slab has a void
 
     @property
     def n_fasteners(self) -> int:
@@ -384,7 +385,15 @@ class TrackSegment:
 
 
 class SlabLibrary:
-    """Caches slab matrices: one intact set, one per void pattern (fine grid)."""
+    """Caches slab matrices: one intact set, one per void pattern.
+
+    Every slab, intact or not, integrates its mortar support on the fine grid. On the coarse grid
+    the intact support's modal matrix differs from the fine one's by up to 6 % (largest entry), so
+    a slab that switched grids when it got a void changed its response with no void at all: a
+    0.325 m void carried a spurious difference from its healthy twin of about a fifth of its own
+    signal (CRH3, 300 km/h). The grid enters only the precomputed modal matrices, so the fine grid
+    costs nothing per step.
+    """
 
     def __init__(self, params: TrackParameters,
                  support_weight_fn: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None):
@@ -392,7 +401,7 @@ class SlabLibrary:
         self.params = params
         self.modes = build_slab_modes(params.slab)
         self.void_mask_fn = support_weight_fn
-        self._intact = slab_matrices(self.modes, None, fine=False)
+        self._intact = slab_matrices(self.modes, None, fine=True)
         self._cache: dict = {}
 
     def for_slab(self, global_index: int):
@@ -400,7 +409,6 @@ class SlabLibrary:
         p = self.params.slab
         if self.void_mask_fn is not None:
             x0 = global_index * p.pitch_m
-            # coarse check first: any void under this slab?
             xe, ye, _ = mortar_grid(p, fine=True)
             mask = np.asarray(self.void_mask_fn(x0 + xe, ye), float)
             if np.any(mask < 1.0):
