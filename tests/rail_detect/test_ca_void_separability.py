@@ -65,7 +65,7 @@ def test_config_names_bad_fields():
         SeparabilityConfig(start_step_m=0.0)
 
 
-def test_the_slab_joint_pair_is_a_near_twin_and_a_fastener_pair_is_not(tmp_path):
+def test_the_slab_joint_pair_is_a_near_twin_and_a_fastener_pair_is_not():
     """Voids starting 3.5 m into a slab (as sweep_degree_ca.yaml): 2.925 m ends 0.025 m before the
     slab end and 3.25 m adds the joint and 0.25 m of the next slab, short of its first fastener;
     2.6 -> 2.925 m takes the support from under the slab's last fastener (6.175 m)."""

@@ -94,22 +94,31 @@ def _span_config(models_dir: str | Path | None, vehicle: str) -> Any:
     return DegreeSpanConfig(**span)
 
 
+def _run_specs(cfg: SeparabilityConfig, seed: int, start_m: float | None = None,
+               length_m: float | None = None) -> Any:
+    """The healthy twin's RunSpec on realisation ``seed``, or (with a start and length) the void's."""
+    from rail_sim.dataset.sweep import RunSpec
+
+    base = dict(vehicle=cfg.vehicle, psd="chinese_hsr", speed_kmh=float(cfg.speed_kmh),
+                irregularity_seed=int(seed), noise_seed=0, track_length_m=cfg.track_length_m,
+                sampling_hz=10000.0, noise_percent=0.0)
+    twin_id = f"twin-{seed}"
+    if start_m is None:
+        return RunSpec(run_id=twin_id, label="normal", degree=None, degree_unit="", **base)
+    return RunSpec(run_id=f"void-{seed}-{start_m:.4f}-{length_m:.4f}", label="ca_mortar_disengagement",
+                   degree=float(length_m), degree_unit="m", twin=twin_id,
+                   defect={"type": "ca_mortar_disengagement", "start_m": float(start_m),
+                           "length_m": float(length_m)}, **base)
+
+
 def _one_input(args: tuple) -> np.ndarray:
     from rail_sim.dataset.runner import simulate_run
-    from rail_sim.dataset.sweep import RunSpec
 
     from rail_detect.degree_data import run_degree_input
 
     cfg, span, seed, start_m, length_m, twin = args
-    base = dict(vehicle=cfg.vehicle, psd="chinese_hsr", speed_kmh=float(cfg.speed_kmh),
-                irregularity_seed=int(seed), noise_seed=0, track_length_m=cfg.track_length_m,
-                sampling_hz=10000.0, noise_percent=0.0)
-    twin_spec = RunSpec(run_id=f"twin-{seed}", label="normal", degree=None, degree_unit="", **base)
-    spec = RunSpec(run_id=f"void-{seed}-{start_m:.4f}-{length_m:.4f}", label="ca_mortar_disengagement",
-                   degree=float(length_m), degree_unit="m", twin=twin_spec.run_id,
-                   defect={"type": "ca_mortar_disengagement", "start_m": float(start_m),
-                           "length_m": float(length_m)}, **base)
-    x, _, _ = run_degree_input(spec, simulate_run(spec), twin, twin_spec, span.with_margin())
+    spec = _run_specs(cfg, seed, start_m, length_m)
+    x, _, _ = run_degree_input(spec, simulate_run(spec), twin, _run_specs(cfg, seed), span.with_margin())
     return x[:, list(DEFECT_CHANNELS)].astype(np.float64)
 
 
@@ -125,15 +134,10 @@ def void_inputs(cfg: SeparabilityConfig, seed: int, starts_m: Sequence[float], s
     ndarray, shape (n_starts, n_lengths, n_wheelsets, 2, samples + 2 * margin)
     """
     from rail_sim.dataset.runner import simulate_run
-    from rail_sim.dataset.sweep import RunSpec
     from tqdm import tqdm
 
     lengths = cfg.lengths()
-    twin_spec = RunSpec(run_id=f"twin-{seed}", vehicle=cfg.vehicle, psd="chinese_hsr",
-                        speed_kmh=float(cfg.speed_kmh), irregularity_seed=int(seed), noise_seed=0,
-                        track_length_m=cfg.track_length_m, sampling_hz=10000.0, noise_percent=0.0,
-                        label="normal", degree=None, degree_unit="")
-    twin = simulate_run(twin_spec)
+    twin = simulate_run(_run_specs(cfg, seed))
     jobs = [(cfg, span, seed, float(s), float(L), twin) for s in starts_m for L in lengths]
     if workers > 1:
         from concurrent.futures import ProcessPoolExecutor
