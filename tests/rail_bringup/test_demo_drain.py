@@ -1,9 +1,10 @@
-"""When ``railmon demo`` stops listening: once the graph has taken in the whole run."""
+"""When ``railmon demo`` stops listening (once the graph has taken in the whole run), and what it
+says about blocks that never reached the features node."""
 from __future__ import annotations
 
 import pytest
 
-from rail_bringup.cli.demo import pipeline_drained
+from rail_bringup.cli.demo import pipeline_drained, transport_loss
 
 
 def _statuses(**over: dict[str, object]) -> dict[str, dict[str, str]]:
@@ -65,3 +66,21 @@ def test_blocks_lost_on_the_way_are_given_up_on_only_when_allowed() -> None:
                                               'queue_depth': 7}), allow_lost=True)
     assert not pipeline_drained(_statuses(fe={'blocks_received': 217, 'blocks_processed': 217},
                                           det={'fea2_records': 700}), allow_lost=True)
+
+
+def test_no_loss_says_nothing() -> None:
+    assert transport_loss(_statuses(fe={'first_sequence': 0, 'messages_lost': 0})) == ''
+    assert transport_loss({}) == ''  # no diagnostics yet: nothing to say
+
+
+def test_loss_at_the_start_is_told_apart_from_loss_on_the_way() -> None:
+    start = transport_loss(_statuses(fe={'blocks_received': 233, 'first_sequence': 4,
+                                         'messages_lost': 0}))
+    assert 'received 233 of the 237' in start
+    assert 'the first 4 never arrived' in start and 'later' not in start
+    assert 'the middleware reported none lost' in start
+    both = transport_loss(_statuses(fe={'blocks_received': 230, 'first_sequence': 1,
+                                        'messages_lost': 6}))
+    assert 'the first never arrived' in both
+    assert '6 later ones were lost on the way' in both
+    assert 'the middleware reported 6 lost' in both

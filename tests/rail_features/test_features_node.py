@@ -180,6 +180,17 @@ def test_nan_block_is_reported_as_rejected_in_diagnostics(session):
     assert 'rejected' in _status(last).message
 
 
+def test_diagnostics_say_where_the_stream_began_and_that_nothing_was_lost(session):
+    # the blocks of this stream are numbered from 10 (a node that joins a running stream);
+    # every one arrived, so the middleware reports none lost and the status is WARN only
+    # for the NaN block
+    last = [a for a in session['diags'] if _status(a) is not None][-1]
+    assert _value(last, 'first_sequence') == '10'
+    assert _value(last, 'messages_lost') == '0'
+    assert _value(last, 'blocks_received') == str(N_BLOCKS)
+    assert 'lost' not in _status(last).message
+
+
 def test_wheel_revolutions_are_published_per_wheel(session):
     wheel = session['wheel']
     assert {(w.wheelset, w.side) for w in wheel} == {(1, ''), (2, '')}  # unsided channels: side unknown

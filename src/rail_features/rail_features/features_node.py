@@ -37,7 +37,9 @@ use_sim_time : bool
 Subscribes ``/rail/axlebox/acceleration`` (QoS DATA); publishes ``/rail/features/track``
 (TrackFeatures), ``/rail/features/wheel_revolution`` (WheelRevolutionFeatures) and
 ``/diagnostics`` (processed, dropped and rejected counts, the reason of the last rejection,
-the queue lag and the data lag).
+the queue lag and the data lag; ``first_sequence``, the sequence number of the first block this
+node received, so a source that starts at 0 shows how many blocks never arrived before it; and
+``messages_lost``, the samples the middleware reports lost on the way, WARN when any).
 
 Threads: the subscription callback only decodes and enqueues; one worker thread runs the
 extractor and publishes, so a slow window never blocks the executor (and diagnostics keep
@@ -134,6 +136,8 @@ class FeaturesNode(Node):
         self._queue: collections.deque = collections.deque()
         self._stopping = False
         self.received = self.processed = self.dropped = self.rejected = 0
+        self.first_sequence: int | None = None  # of the first block received (0 after a restart)
+        self.messages_lost = 0  # reported by the middleware (RMW_EVENT_MESSAGE_LOST)
         self.published_track = self.published_wheel = 0
         self.last_rejection = ''
         self.queue_lag_s = 0.0
@@ -142,8 +146,10 @@ class FeaturesNode(Node):
         self._last_log = 0.0
         self._worker = threading.Thread(target=self._work, name='features_worker', daemon=True)
         self._worker.start()
-        self.sub = self.create_subscription(AxleBoxAcceleration, topics.ACCELERATION,
-                                            self._on_block, qos.DATA.to_rclpy())
+        from rclpy.event_handler import SubscriptionEventCallbacks
+        self.sub = self.create_subscription(
+            AxleBoxAcceleration, topics.ACCELERATION, self._on_block, qos.DATA.to_rclpy(),
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_message_lost))
         self.get_logger().info(
             f'features: sets {list(self.config.feature_sets)}, support windows '
             f'{self.config.window_length_m:g} m, corrugation windows '
@@ -160,6 +166,8 @@ class FeaturesNode(Node):
             return
         with self._cond:
             self.received += 1
+            if self.first_sequence is None or block.sequence == 0:
+                self.first_sequence = int(block.sequence)
             if len(self._queue) >= self.queue_size:
                 self._queue.popleft()
                 self.dropped += 1
@@ -168,6 +176,12 @@ class FeaturesNode(Node):
                                      f'{self.queue_size} full, {self.dropped} dropped so far)')
             self._queue.append((arrived, block))
             self._cond.notify()
+
+    def _on_message_lost(self, info: Any) -> None:
+        with self._lock:
+            self.messages_lost = int(info.total_count)
+        self._throttled_warn(f'the middleware lost {info.total_count_change} message(s) on '
+                             f'{topics.ACCELERATION} ({info.total_count} so far)')
 
     def _throttled_warn(self, text: str) -> None:
         now = time.monotonic()
@@ -236,6 +250,7 @@ class FeaturesNode(Node):
         with self._lock:
             queued = len(self._queue)
             counts = (self.received, self.processed, self.dropped, self.rejected)
+            first, lost = self.first_sequence, self.messages_lost
             last = self.last_rejection
             qlag, dlag = self.queue_lag_s, self.data_lag_s
         received, processed, dropped, rejected = counts
@@ -247,6 +262,8 @@ class FeaturesNode(Node):
             status.merge_summary(diag.WARN, f'{dropped} blocks dropped (falling behind)')
         if rejected:
             status.merge_summary(diag.WARN, f'{rejected} blocks rejected; last: {last}')
+        if lost:
+            status.merge_summary(diag.WARN, f'{lost} messages lost in transport')
         if self.extractor.windows_failed:
             status.merge_summary(diag.WARN, f'{self.extractor.windows_failed} windows failed; '
                                             f'last: {self.extractor.last_window_error}')
@@ -255,6 +272,8 @@ class FeaturesNode(Node):
         status.add('blocks_dropped', dropped)
         status.add('blocks_rejected', rejected)
         status.add('last_rejection', last)
+        status.add('first_sequence', '' if first is None else first)
+        status.add('messages_lost', lost)
         status.add('queue_depth', queued)
         status.add('queue_lag_s', f'{qlag:.3f}')
         status.add('data_lag_s', f'{dlag:.3f}')

@@ -183,6 +183,34 @@ def pipeline_drained(statuses: Mapping[str, Mapping[str, str]], simulator: str =
             and sum(seen) + missing >= track_out and wheel_seen >= wheel_out)
 
 
+def transport_loss(statuses: Mapping[str, Mapping[str, str]], simulator: str = 'simulator',
+                   features: str = 'features') -> str:
+    """Say which of the simulator's blocks never reached the features node ('' when none).
+
+    From the nodes' latest /diagnostics: the simulator's ``blocks_published``, the features
+    node's ``blocks_received``, ``first_sequence`` (the simulator numbers its blocks from 0, so
+    a later first block means the start of the run was lost) and ``messages_lost`` (what the
+    middleware reported lost).
+    """
+    sent = _int(statuses.get(f'{simulator}: stream', {}), 'blocks_published')
+    fe = statuses.get(f'{features}: pipeline', {})
+    got = _int(fe, 'blocks_received')
+    if sent is None or got is None or got >= sent:
+        return ''
+    text = f'the features node received {got} of the {sent} blocks the simulator published'
+    first = _int(fe, 'first_sequence') or 0
+    parts = []
+    if first > 0:
+        parts.append(f'the first {first} never arrived' if first > 1 else
+                     'the first never arrived')
+    if sent - got - first > 0:
+        parts.append(f'{sent - got - first} later ones were lost on the way')
+    lost = _int(fe, 'messages_lost') or 0
+    parts.append(f'the middleware reported {lost} lost' if lost else
+                 'the middleware reported none lost')
+    return f"{text} ({'; '.join(parts)})"
+
+
 def cmd_demo(args: argparse.Namespace) -> int | str:
     share = share_dir()
     nodes_missing = missing_executables(
@@ -375,11 +403,9 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
                 rc = 1
                 print(f'railmon demo: the features and detector nodes had not taken in the whole '
                       f'run after {args.timeout:g} s; the reports below are partial')
-            sent = statuses.get('simulator: stream', {}).get('blocks_published')
-            got = statuses.get('features: pipeline', {}).get('blocks_received')
-            if sent is not None and got is not None and got != sent:
-                print(f'railmon demo: the features node received {got} of the {sent} blocks the '
-                      'simulator published (the rest were lost on the way)')
+            loss = transport_loss(statuses)
+            if loss:
+                print(f'railmon demo: {loss}')
             dead = {n: c for n, c in graph.exited().items() if n != 'simulator'}
             if dead:
                 rc = 1
