@@ -39,7 +39,9 @@ Subscribes ``/rail/axlebox/acceleration`` (QoS DATA); publishes ``/rail/features
 ``/diagnostics`` (processed, dropped and rejected counts, the reason of the last rejection,
 the queue lag and the data lag; ``first_sequence``, the sequence number of the first block this
 node received, so a source that starts at 0 shows how many blocks never arrived before it; and
-``messages_lost``, the samples the middleware reports lost on the way, WARN when any).
+``messages_lost``, the samples the middleware reports lost on the way, WARN when any; Fast DDS
+does not count the samples a stalled reader's own KEEP_LAST history overwrote, so a slow
+executor shows as a gap in ``sequence`` instead, rejected as ``sequence_gap``).
 
 Threads: the subscription callback only decodes and enqueues; one worker thread runs the
 extractor and publishes, so a slow window never blocks the executor (and diagnostics keep
