@@ -179,6 +179,35 @@ def test_the_report_gives_the_tables_again_for_shifted_span_starts(tmp_path):
     assert "| Rail corrugation (depth) | +-" not in text  # read at exact starts only
 
 
+
+def test_the_reports_wall_time_counts_only_the_runs_behind_its_rows(tmp_path):
+    from rail_detect.degree_pipeline import merge_results
+    from rail_detect.degree_report import experiments_wall_s
+
+    def run(defects, run_id, wall_s, acc):
+        return {"setup": {"wall_s": wall_s, "per_defect": {
+                    d: {"dataset": "data/x", "span": {}, "settings": {}, "run": run_id, "run_wall_s": wall_s}
+                    for d in defects}},
+                "table11": {d: {"CRH3": {"4 wheelsets": acc}} for d in defects}}
+
+    first = run(["fastener_looseness", "ca_void"], "a", 3000.0, 0.7)  # one run for both defects
+    again = run(["ca_void"], "b", 1200.0, 0.8)                         # CA rows replaced later
+    res = merge_results(first, again)
+    assert res["table11"]["ca_void"]["CRH3"]["4 wheelsets"] == 0.8
+    # run a still stands behind the fastener rows; it counts once, and so does run b
+    assert experiments_wall_s(res["setup"]) == (4200.0, True)
+    assert "Wall time of the experiments: 70.0 min." in write_degree_report(res, tmp_path).read_text()
+    # results from before runs were recorded: the files' sum, said to include replaced rows
+    old = {"setup": {"wall_s": 600.0, "per_defect": {"corrugation": {"dataset": "d", "span": {}, "settings": {}}}}}
+    assert experiments_wall_s(merge_results(old, again)["setup"]) == (1800.0, False)
+    assert experiments_wall_s(old["setup"]) == (600.0, True)
+    # a replaced run without its record no longer counts once every row names its run
+    assert experiments_wall_s(merge_results(old | {"setup": {"wall_s": 600.0, "per_defect": {
+        "ca_void": {"dataset": "d", "span": {}, "settings": {}}}}}, again)["setup"]) == (1200.0, True)
+    text = write_degree_report(merge_results(first, old), tmp_path / "old").read_text()
+    assert "60.0 min, summed over the merged results files, runs whose rows later results replaced" in text
+
+
 PAIR = {
     "seed": 11, "psds": ["chinese_hsr"], "speeds_kmh": [250, 300, 350], "seeds_per_speed": 2,
     "sampling_hz": 2500, "track": {"length_m": 32, "defect_start_m": 4}, "healthy_twins": True,

@@ -503,6 +503,7 @@ def merge_results(*results: dict[str, Any]) -> dict[str, Any]:
         if tables:
             out["setup"]["tables"] = tables
         out["setup"].update(counts=counts, wall_s=wall, per_defect=per_defect)
+    out["setup"]["merged_results"] = len(results)
     return out
 
 
@@ -587,8 +588,13 @@ def run_degree_experiments(
     t_start = time.perf_counter()
     out = Path(models_out) if models_out is not None else None
 
+    run_id = f"{time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}/{os.getpid()}"
+
     def save() -> None:
-        res["setup"]["wall_s"] = time.perf_counter() - t_start
+        wall = time.perf_counter() - t_start
+        res["setup"]["wall_s"] = wall
+        for d in defects:  # so that merged results know which run each defect's rows come from
+            res["setup"]["per_defect"][d].update(run=run_id, run_wall_s=wall)
         if results_path is not None:
             Path(results_path).parent.mkdir(parents=True, exist_ok=True)
             Path(results_path).write_text(json.dumps(res, indent=1, sort_keys=True))

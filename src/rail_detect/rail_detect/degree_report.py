@@ -17,7 +17,7 @@ import numpy as np
 
 from .degree_classes import degree_classes
 
-__all__ = ["PAPER", "DEFECT_TITLES", "write_degree_report", "plot_confusion", "confusion_errors"]
+__all__ = ["PAPER", "DEFECT_TITLES", "write_degree_report", "plot_confusion", "confusion_errors", "experiments_wall_s"]
 
 DEFECT_TITLES = {"corrugation": "Rail corrugation (depth)", "fastener_looseness": "Fastener looseness (count)",
                  "ca_void": "CA mortar disengagement (length)"}
@@ -144,6 +144,22 @@ def plot_confusion(confusion: Any, defect: str, title: str, path: str | Path) ->
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def experiments_wall_s(setup: dict[str, Any]) -> tuple[float | None, bool]:
+    """Wall time of the runs behind a results file's tables, s, and whether it is exact.
+
+    Exact when every defect's setup names its run (results written since runs were recorded):
+    the sum over those runs, each counted once, so a run whose rows later results replaced no
+    longer counts. Otherwise ``setup["wall_s"]``, which for merged results is the sum over every
+    merged file, replaced rows included (not exact).
+    """
+    per_defect = setup.get("per_defect") or {}
+    if per_defect and all("run_wall_s" in v for v in per_defect.values()):
+        runs = {v["run"]: float(v["run_wall_s"]) for v in per_defect.values()}
+        return sum(runs.values()), True
+    wall = setup.get("wall_s")
+    return (None if wall is None else float(wall)), setup.get("merged_results", 1) <= 1
 
 
 def _jittered_section(results: Mapping[str, Any], defects: list[str], vehicles: list[str], dirs: list[str],
@@ -297,8 +313,11 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
             images.append(f"![{d} {v}]({png.name})")
     lines += _jittered_section(results, defects, vehicles, dirs, per_defect)
     lines += [""] + images
-    if "wall_s" in setup:
-        lines += ["", f"Wall time of the experiments: {setup['wall_s'] / 60:.1f} min."]
+    wall, exact = experiments_wall_s(setup)
+    if wall is not None:
+        lines += ["", f"Wall time of the experiments: {wall / 60:.1f} min." if exact else
+                  f"Wall time of the experiments: {wall / 60:.1f} min, summed over the merged results "
+                  "files, runs whose rows later results replaced included."]
     md = out / "degree_report.md"
     md.write_text("\n".join(lines) + "\n")
     return md
