@@ -1,6 +1,9 @@
 """Degree estimator: model choice by vehicle type, degree of a span from recorded blocks."""
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -75,7 +78,13 @@ def test_estimator_attaches_the_degree_of_the_training_path_to_a_span_of_recorde
     e = est.estimate("ca_mortar_disengagement", start, blocks, ref, reference_speed_mps=twin.speed_mps)
     assert e.stage == "resnet" and not e.vehicle_mismatch and e.model_vehicle_type == "CRH3"
     assert e.defect == "ca_void" and e.unit == "m" and e.quantity == "void_length_m"
-    assert e.model_version.startswith("stage2_ca_void_CRH3@") and len(e.model_version.split("@")[1]) == 12
+    # which data (the training manifest) and which weights (the model file's SHA-256)
+    stem, version = e.model_version.split("@")
+    manifest, weights = version.split(".")
+    model_file = Path(out) / f"{stem}.pt"
+    assert stem == "stage2_ca_void_CRH3"
+    assert manifest == read_metadata(model_file).training_manifest_sha256[:12]
+    assert weights == hashlib.sha256(model_file.read_bytes()).hexdigest()[:8]
     # the streaming path gives the input the training path builds from the same run
     j = int(np.flatnonzero(d.run_id == spec.run_id)[0])
     with torch.no_grad():

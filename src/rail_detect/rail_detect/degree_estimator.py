@@ -20,6 +20,7 @@ No rclpy here; the node passes blocks and gets a dataclass back.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,7 +59,9 @@ class DegreeEstimate:
         Softmax probability of the chosen class, in (0, 1].
     stage : {"resnet", "transfer"}
     model_version : str
-        ``<file stem>@<first 12 hex of the training manifest hash>``.
+        ``<file stem>@<first 12 hex of the training manifest hash>.<first 8 hex of the model
+        file's SHA-256>``: the data it learnt from, and which weights (models trained on the
+        same data, e.g. for more epochs, differ in the second part).
     model_vehicle_type : str
         Vehicle the model was trained / adapted for.
     vehicle_mismatch : bool
@@ -88,6 +91,7 @@ class DegreeModel:
     model: torch.nn.Module
     metadata: ModelMetadata
     path: Path
+    file_sha256: str = ""
 
     @property
     def stage(self) -> int:
@@ -99,7 +103,11 @@ class DegreeModel:
 
     @property
     def version(self) -> str:
-        return f"{self.path.stem}@{self.metadata.training_manifest_sha256[:12]}"
+        return f"{self.path.stem}@{self.metadata.training_manifest_sha256[:12]}.{self.file_sha256[:8]}"
+
+
+def _sha256_file(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def concatenate_blocks(blocks: Sequence[Any]) -> tuple[np.ndarray, tuple[str, ...], float, float, float, np.ndarray]:
@@ -149,7 +157,7 @@ class DegreeEstimator:
             model, meta = load_torch_model(p)
             if not meta.model_kind.startswith(("stage2_degree/", "stage3_degree/")):
                 raise ModelFileError(f"{p}: model_kind {meta.model_kind!r} is not a degree model")
-            self.models.append(DegreeModel(model, meta, Path(p)))
+            self.models.append(DegreeModel(model, meta, Path(p), _sha256_file(Path(p))))
         if not self.models:
             raise ValueError("model_paths must name at least one degree model file")
         self.span_before_m = None if span_before_m is None else float(span_before_m)
