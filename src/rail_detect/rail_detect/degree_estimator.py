@@ -20,7 +20,6 @@ No rclpy here; the node passes blocks and gets a dataclass back.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +32,7 @@ from .degree_classes import DegreeClasses
 from .degree_data import (DEFECT_OF_LABEL, DegreeSpanConfig, decimate_record, estimate_wavelength_m,
                           transform_input, wheelset_span_records)
 from .degree_input import build_degree_input
-from .model_store import ModelFileError, ModelMetadata, load_torch_model
+from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_model
 
 __all__ = ["DegreeEstimate", "DegreeModel", "DegreeEstimator", "concatenate_blocks", "default_model_dir"]
 
@@ -106,10 +105,6 @@ class DegreeModel:
         return f"{self.path.stem}@{self.metadata.training_manifest_sha256[:12]}.{self.file_sha256[:8]}"
 
 
-def _sha256_file(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def concatenate_blocks(blocks: Sequence[Any]) -> tuple[np.ndarray, tuple[str, ...], float, float, float, np.ndarray]:
     """Join consecutive AccelerationBlocks: ``(data (C, n), channels, fs_hz, start_mileage_m, speed_mps, offsets)``.
 
@@ -157,7 +152,7 @@ class DegreeEstimator:
             model, meta = load_torch_model(p)
             if not meta.model_kind.startswith(("stage2_degree/", "stage3_degree/")):
                 raise ModelFileError(f"{p}: model_kind {meta.model_kind!r} is not a degree model")
-            self.models.append(DegreeModel(model, meta, Path(p), _sha256_file(Path(p))))
+            self.models.append(DegreeModel(model, meta, Path(p), file_sha256(Path(p))))
         if not self.models:
             raise ValueError("model_paths must name at least one degree model file")
         self.span_before_m = None if span_before_m is None else float(span_before_m)

@@ -40,6 +40,7 @@ __all__ = [
     "FORMAT_MARKER",
     "TORCH_ARCHITECTURES",
     "ModelFileError",
+    "file_sha256",
     "ModelMetadata",
     "library_versions",
     "manifest_hash",
@@ -309,7 +310,8 @@ def sidecar_path(path: str | Path) -> Path:
     return p.with_name(p.name + ".meta.json")
 
 
-def _sha256_file(p: Path) -> str:
+def file_sha256(p: Path) -> str:
+    """SHA-256 of a file's bytes, hex (read in 1 MiB chunks)."""
     h = hashlib.sha256()
     with p.open("rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -325,7 +327,7 @@ def save_sklearn_model(path: str | Path, estimator: Any, metadata: ModelMetadata
     p.parent.mkdir(parents=True, exist_ok=True)
     joblib.dump(estimator, p)
     side = json.loads(metadata.to_json())
-    side.update(format=FORMAT_MARKER, payload_sha256=_sha256_file(p),
+    side.update(format=FORMAT_MARKER, payload_sha256=file_sha256(p),
                 estimator_class=f"{type(estimator).__module__}.{type(estimator).__qualname__}")
     sidecar_path(p).write_text(json.dumps(side, sort_keys=True, indent=1))
     return p
@@ -367,7 +369,7 @@ def load_sklearn_model(
     meta, extra = _read_sidecar(p)
     _check_expectations(meta, p, expected_kind, expected_input_shape, expected_feature_names,
                         expected_sampling_rate_hz)
-    if extra.get("payload_sha256") != _sha256_file(p):
+    if extra.get("payload_sha256") != file_sha256(p):
         raise ModelFileError(f"{p} does not match its metadata sidecar (SHA-256 differs): "
                              "the model file was replaced or corrupted")
     return joblib.load(p), meta
