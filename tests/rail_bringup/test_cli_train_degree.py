@@ -208,3 +208,46 @@ def test_railmon_evaluate_resumes_its_stage2_models_from_checkpoints(pair_datase
             torch.testing.assert_close(x, y, rtol=0, atol=0, msg=f"{name} {k}")
     msg = run("nope", 2, "--degree-resume")
     assert isinstance(msg, str) and "--degree-checkpoints" in msg
+
+
+def test_train_stage2_warm_starts_each_member_from_a_model_file_and_records_it(pair_dataset, tmp_path):
+    import torch
+
+    from rail_detect.degree_estimator import DegreeModel
+    from rail_detect.model_store import file_sha256
+
+    args = ["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--ensemble", "2", *SPAN,
+            *COMMON, "--epochs", "1"]
+    first = tmp_path / "first.pt"
+    assert railmon.main([*args, "--vehicle", "CRH3", "--out", str(first)]) == 0
+    init, init_meta = load_torch_model(first, expected_kind="stage2_degree/ca_void")
+    # a learning rate of 1e-12 leaves a warm-started member where it began; a fresh one is elsewhere
+    warm, fresh = tmp_path / "warm.pt", tmp_path / "fresh.pt"
+    assert railmon.main([*args, "--vehicle", "CRH3", "--out", str(warm), "--init-model", str(first),
+                         "--lr", "1e-12", "--seed", "7"]) == 0
+    assert railmon.main([*args, "--vehicle", "CRH3", "--out", str(fresh), "--lr", "1e-12", "--seed", "7"]) == 0
+    w, meta = load_torch_model(warm, expected_kind="stage2_degree/ca_void")
+    f, _ = load_torch_model(fresh, expected_kind="stage2_degree/ca_void")
+    weights = [k for k, _ in init.named_parameters()]
+    assert any(k.startswith("members.1.") for k in weights)
+    for k in weights:
+        torch.testing.assert_close(w.state_dict()[k], init.state_dict()[k], rtol=0, atol=1e-8, msg=k)
+    assert any(not torch.allclose(f.state_dict()[k], init.state_dict()[k], atol=1e-3) for k in weights)
+    assert meta.extra["initialised_from"] == DegreeModel(init, init_meta, first, file_sha256(first)).version
+
+    # what does not match is named, and nothing is written
+    bad = tmp_path / "bad.pt"
+    msg = railmon.main([*args, "--vehicle", "CRH2", "--out", str(bad), "--init-model", str(first)])
+    assert isinstance(msg, str) and "trained on vehicle 'CRH3'" in msg and "'CRH2'" in msg
+    msg = railmon.main([*args, "--vehicle", "CRH3", "--out", str(bad), "--init-model", str(first),
+                        "--ensemble", "3"])
+    assert isinstance(msg, str) and "2 member network(s); settings.ensemble is 3" in msg
+    msg = railmon.main([*args, "--vehicle", "CRH3", "--out", str(bad), "--init-model", str(first),
+                        "--noise-percent", "1"])
+    assert isinstance(msg, str) and "noise_percent 2.0 (here 1.0)" in msg
+    msg = railmon.main([*args, "--vehicle", "CRH3", "--out", str(bad), "--init-model", str(first),
+                        "--width", "6"])
+    assert isinstance(msg, str) and "--init-model" in msg and "config" in msg
+    msg = railmon.main([*args, "--vehicle", "CRH3", "--out", str(bad), "--init-model", str(tmp_path / "no.pt")])
+    assert isinstance(msg, str) and "--init-model" in msg and "no.pt" in msg
+    assert not bad.exists()

@@ -38,7 +38,7 @@ from torch import nn
 from .degree_classes import degree_classes
 from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, held_out_split, runs_of
 from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels
-from .ensemble import SeedEnsemble
+from .ensemble import SeedEnsemble, ensemble_members
 from .model_store import ModelMetadata, degree_model_metadata
 from .resnet1d import MultiWheelsetResNet1d
 from .sequence_baselines import make_baseline
@@ -205,23 +205,38 @@ def _inputs(data: DegreeData, n_wheelsets: int) -> np.ndarray:
 def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelsets: int | None = None,
                  settings: DegreeTrainSettings | None = None, checkpoint_dir: str | Path | None = None,
                  progress: bool = False, device: str | None = None,
-                 resume: bool = False) -> tuple[nn.Module, dict[str, Any]]:
+                 resume: bool = False, init_model: nn.Module | None = None) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 network on labelled spans (first ``n_wheelsets`` wheelsets, default all).
 
     ``resume``: go on from the checkpoints in ``checkpoint_dir`` (each member's ``last.pt``),
-    see :func:`fit_degree_model`. Returns the model (CPU, eval mode) and the history of
-    :func:`fit_degree_model`.
+    see :func:`fit_degree_model`. ``init_model``: start from these weights instead of a fresh
+    initialisation (warm start; a fresh optimizer and schedule at ``settings.lr``); a seed
+    ensemble gives member ``i`` to member ``i``, so it must have ``settings.ensemble`` members
+    of the architecture the settings build. A checkpoint resumed from takes precedence.
+    Returns the model (CPU, eval mode) and the history of :func:`fit_degree_model`.
     """
     st = settings or DegreeTrainSettings()
+    inits: list[nn.Module | None] = [None] * max(st.ensemble, 1)
+    if init_model is not None:
+        inits = ensemble_members(init_model)
+        if len(inits) != max(st.ensemble, 1):
+            raise ValueError(f"init_model has {len(inits)} member network(s); settings.ensemble is {st.ensemble}")
     if st.ensemble > 1:
         members, hists = _per_member(st, st.ensemble, checkpoint_dir, lambda i, st_i, ck: train_degree(
             train, architecture=architecture, n_wheelsets=n_wheelsets, settings=st_i, checkpoint_dir=ck,
-            progress=progress, device=device, resume=resume))
+            progress=progress, device=device, resume=resume, init_model=inits[i]))
         return SeedEnsemble.from_models(members).eval(), ensemble_history(hists)
     nw = train.X.shape[1] if n_wheelsets is None else int(n_wheelsets)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(st.seed)
         model = build_model(architecture, train.defect, nw, st)
+    if inits[0] is not None:
+        cfg = getattr(model, "config", None)
+        if type(inits[0]) is not type(model) or getattr(inits[0], "config", None) != cfg:
+            raise ValueError(f"init_model is a {type(inits[0]).__name__} with config "
+                             f"{getattr(inits[0], 'config', None)}; these settings build a "
+                             f"{type(model).__name__} with config {cfg}")
+        model.load_state_dict(inits[0].state_dict())
     return fit_degree_model(
         train.X[:, :nw], train.y, num_classes=degree_classes(train.defect).num_classes, model=model,
         crop_length=train.X.shape[-1] - 2 * train.margin, crop_rms_normalise=train.config.reference_rms_normalise,

@@ -100,6 +100,10 @@ def add_stage2_parser(verbs: Any) -> None:
                    help="go on from the checkpoints of an earlier run of the same command (each member's "
                         "last.pt); with a larger --epochs it trains on; the result is that of one "
                         "uninterrupted run")
+    p.add_argument("--init-model", default=None, metavar="MODEL",
+                   help="warm start: begin from the weights of this stage-2 model file (same defect, vehicle, "
+                        "input and architecture; an ensemble gives each member its own) with a fresh optimizer "
+                        "at --lr, instead of a fresh initialisation; the model's version is recorded")
     _span_args(p)
     _train_args(p)
     p.set_defaults(func=cmd_stage2)
@@ -162,6 +166,35 @@ def _gains(span: Any, data_dir: Any, vehicles: list[str], workers: int, progress
     return vehicle_gains(dataset_dirs(data_dir)[0], vehicles, workers, progress)
 
 
+def _init_model(path: str | None, defect: str, vehicle: str, data: Any, span: Any) -> tuple[Any, dict[str, Any]]:
+    """The stage-2 model of ``--init-model`` (or None) and the metadata entry that names it.
+
+    Raises ValueError naming what does not match: defect, vehicle, input shape, sampling rate
+    or the span settings the inputs are built with."""
+    if path is None:
+        return None, {}
+    from rail_detect.degree_estimator import DegreeModel
+    from rail_detect.model_store import ModelFileError, file_sha256, load_torch_model
+
+    shape = (data.X.shape[1], data.X.shape[2], data.X.shape[3] - 2 * data.margin)
+    try:
+        model, meta = load_torch_model(path, expected_kind=f"stage2_degree/{defect}", expected_input_shape=shape,
+                                       expected_sampling_rate_hz=data.fs_hz)
+    except ModelFileError as exc:
+        raise ValueError(f"--init-model: {exc}") from None
+    if meta.vehicle_type != vehicle:
+        raise ValueError(f"--init-model {path} was trained on vehicle {meta.vehicle_type!r}; this run trains "
+                         f"{vehicle!r} (use that vehicle's model, or stage 3 to adapt across vehicles)")
+    theirs = dict((meta.extra or {}).get("span", {}))
+    ours = span.to_dict()
+    diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
+    if diff:
+        raise ValueError(f"--init-model {path} was trained on inputs built with other span settings: "
+                         + ", ".join(f"{k} {theirs.get(k)!r} (here {ours.get(k)!r})" for k in diff))
+    p = Path(path)
+    return model, {"initialised_from": DegreeModel(model, meta, p, file_sha256(p)).version}
+
+
 def cmd_stage2(args: argparse.Namespace) -> int | str:
     """Train, evaluate on the held-out speeds, save model + metadata + curve."""
     from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split
@@ -188,6 +221,7 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
         return f"railmon train stage2: {exc}"
     try:
         st = _settings(args)
+        init, init_extra = _init_model(args.init_model, args.defect, vehicle, data, span)
     except ValueError as exc:
         return f"railmon train stage2: {exc}"
     out = Path(args.out)
@@ -197,8 +231,13 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
           f"(speeds {args.test_speeds} km/h), input {data.input_shape} at {data.fs_hz:g} Hz"
           + (f" with {data.margin} samples of margin each side (start jitter {span.start_jitter_m:g} m)"
              if data.margin else ""))
-    model, hist = train_degree(train, settings=st, checkpoint_dir=ckpt, progress=not args.no_progress,
-                               resume=args.resume)
+    if init is not None:
+        print(f"warm start from {init_extra['initialised_from']}")
+    try:
+        model, hist = train_degree(train, settings=st, checkpoint_dir=ckpt, progress=not args.no_progress,
+                                   resume=args.resume, init_model=init)
+    except ValueError as exc:
+        return f"railmon train stage2: --init-model: {exc}"
     met = evaluate_degree(model, test)
     best, val = best_epoch_and_val_accuracy(hist)
     vals = [v for v in (val if isinstance(val, list) else [val]) if v is not None]
@@ -206,7 +245,7 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
     metrics = {"test_accuracy": met["accuracy"], "macro_precision": met["macro_precision"],
                "macro_recall": met["macro_recall"], "val_accuracy": val_acc, "best_epoch": best,
                "test_speeds_kmh": list(args.test_speeds), "n_train": len(train), "n_test": len(test)}
-    save_torch_model(out, model, stage2_metadata(model, train, vehicle, metrics, st))
+    save_torch_model(out, model, stage2_metadata(model, train, vehicle, metrics, st, extra=init_extra))
     plot_training_history(hist, out.with_name(out.name + ".history.png"), f"stage 2 {args.defect} {vehicle}")
     print(f"wrote {out}: held-out accuracy {100 * met['accuracy']:.2f}% (validation {100 * val_acc:.2f}%, "
           f"best epoch {best})")
