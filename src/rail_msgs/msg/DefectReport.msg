@@ -48,7 +48,9 @@ int32 wheelset
 # "left", "right", "both" or "" when not known.
 string side
 
-# One of the STAGE_* values; model_version names the model file that produced it.
+# One of the STAGE_* values. model_version names the model that produced the latest stage:
+# stage 1 "stage1-<training manifest sha256[:8]>-<training date>"; a degree (stage 2 or 3)
+# "<model file stem>@<training manifest sha256[:12]>.<model file sha256[:8]>".
 string stage
 string model_version
 
