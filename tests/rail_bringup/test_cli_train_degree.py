@@ -251,3 +251,38 @@ def test_train_stage2_warm_starts_each_member_from_a_model_file_and_records_it(p
     msg = railmon.main([*args, "--vehicle", "CRH3", "--out", str(bad), "--init-model", str(tmp_path / "no.pt")])
     assert isinstance(msg, str) and "--init-model" in msg and "no.pt" in msg
     assert not bad.exists()
+
+
+def test_railmon_evaluate_warm_starts_its_stage2_models_and_the_report_names_them(pair_dataset, tmp_path):
+    import torch
+
+    from rail_detect.degree_estimator import DegreeModel
+    from rail_detect.model_store import file_sha256
+
+    def run(name, lr, *extra):
+        settings = {"span": {"span_length_m": 8.0, "samples": 256},
+                    "settings": {"width": 4, "fc_dims": [16, 8], "epochs": 1, "patience": 10, "batch_size": 4,
+                                 "transfer_epochs": 1, "ensemble": 2, "lr": lr}}
+        return railmon.main(["evaluate", "--report", str(tmp_path), "--degree-data", str(pair_dataset),
+                             "--degree-defects", "ca_void", "--degree-tables", "14", "--degree-test-speeds", "300",
+                             "--degree-transfer-methods", "mfmm", "--degree-settings", json.dumps(settings),
+                             "--degree-models-out", str(tmp_path / name), "--degree-jobs", "2",
+                             "--degree-out", str(tmp_path / f"report_{name}"), "--no-progress", *extra])
+
+    assert run("first", 2e-3) == 0
+    assert run("warm", 1e-12, "--degree-init-models", str(tmp_path / "first")) == 0
+    versions = []
+    for v in ("CRH3", "CRH2"):  # every member of both vehicles starts where the first run's ended
+        path = tmp_path / "first" / f"stage2_ca_void_{v}.pt"
+        a, meta_a = load_torch_model(path)
+        b, meta_b = load_torch_model(tmp_path / "warm" / path.name)
+        for k, _ in a.named_parameters():
+            torch.testing.assert_close(b.state_dict()[k], a.state_dict()[k], rtol=0, atol=1e-8, msg=f"{v} {k}")
+        versions.append(DegreeModel(a, meta_a, path, file_sha256(path)).version)
+        assert meta_b.extra["initialised_from"] == versions[-1]
+    res = json.loads((tmp_path / "report_warm" / "degree_results_partial.json").read_text())
+    assert res["setup"]["per_defect"]["ca_void"]["initialised_from"] == dict(zip(("CRH3", "CRH2"), versions))
+    text = (tmp_path / "report_warm" / "degree_report.md").read_text()
+    assert f"warm-started from `{versions[0]}`, `{versions[1]}`" in text
+    msg = run("bad", 2e-3, "--degree-init-models", str(tmp_path / "nowhere"))
+    assert isinstance(msg, str) and "nowhere" in msg and "stage2_ca_void_CRH3.pt" in msg

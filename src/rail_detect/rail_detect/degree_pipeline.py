@@ -246,6 +246,34 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         progress=progress, device=device, num_threads=st.num_threads)
 
 
+def load_warm_start(path: str | Path, defect: str, vehicle: str, data: DegreeData) -> tuple[nn.Module, str]:
+    """The stage-2 model file at ``path`` to warm-start :func:`train_degree` on ``data``, and its
+    version (``DegreeModel.version``: file stem, training manifest and file hashes).
+
+    Raises ValueError naming what does not fit: a missing or foreign file, the defect, the
+    vehicle, the input shape, the sampling rate or the span settings the inputs are built with.
+    """
+    from .degree_estimator import DegreeModel
+    from .model_store import ModelFileError, file_sha256, load_torch_model
+
+    p = Path(path)
+    shape = (data.X.shape[1], data.X.shape[2], data.X.shape[3] - 2 * data.margin)
+    try:
+        model, meta = load_torch_model(p, expected_kind=f"stage2_degree/{defect}", expected_input_shape=shape,
+                                       expected_sampling_rate_hz=data.fs_hz)
+    except ModelFileError as exc:
+        raise ValueError(f"init model: {exc}") from None
+    if meta.vehicle_type != vehicle:
+        raise ValueError(f"init model {p} was trained on vehicle {meta.vehicle_type!r}; this run trains "
+                         f"{vehicle!r} (use that vehicle's model, or stage 3 to adapt across vehicles)")
+    theirs, ours = dict((meta.extra or {}).get("span", {})), data.config.to_dict()
+    diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
+    if diff:
+        raise ValueError(f"init model {p} was trained on inputs built with other span settings: "
+                         + ", ".join(f"{k} {theirs.get(k)!r} (here {ours.get(k)!r})" for k in diff))
+    return model, DegreeModel(model, meta, p, file_sha256(p)).version
+
+
 def _member_tasks(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | None,
                   ) -> list[tuple[int, DegreeTrainSettings, Path | None]]:
     """``(i, settings, checkpoint dir)`` of the ``k`` members of an ensemble: member ``i`` is one
@@ -274,21 +302,30 @@ def _per_member(st: DegreeTrainSettings, k: int, checkpoint_dir: str | Path | No
 
 def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings, progress: bool = False,
                     checkpoint_dirs: Sequence[Path | None] | None = None, resume: bool = False,
+                    inits: Sequence[nn.Module | None] | None = None,
                     ) -> Iterator[tuple[nn.Module, dict[str, Any]]]:
     """:func:`train_degree` of each dataset, yielded as each is done; with ``st.jobs > 1`` and an
     ensemble, every (dataset, member) pair goes to one process pool first, so the cores stay busy
     across datasets (``progress``: joblib reports each finished member). ``checkpoint_dirs``: one
-    per dataset (members in ``member<i>/``), resumed from with ``resume``."""
+    per dataset (members in ``member<i>/``), resumed from with ``resume``; ``inits``: one model
+    (or None) per dataset to warm-start from (``train_degree(init_model=...)``)."""
     ckpts = list(checkpoint_dirs) if checkpoint_dirs is not None else [None] * len(trains)
+    starts = list(inits) if inits is not None else [None] * len(trains)
     if not (st.jobs > 1 and st.ensemble > 1 and len(trains) > 1):
-        for t, ck in zip(trains, ckpts):  # one at a time: a caller saves each before the next trains
-            yield train_degree(t, settings=st, checkpoint_dir=ck, resume=resume)
+        for t, ck, init in zip(trains, ckpts, starts):  # one at a time: a caller saves each before the next
+            yield train_degree(t, settings=st, checkpoint_dir=ck, resume=resume, init_model=init)
         return
     from joblib import Parallel, delayed
 
-    tasks = [(t, s, mck) for t, ck in zip(trains, ckpts) for _, s, mck in _member_tasks(st, st.ensemble, ck)]
+    for init in starts:
+        if init is not None and len(ensemble_members(init)) != st.ensemble:
+            raise ValueError(f"init model has {len(ensemble_members(init))} member network(s); "
+                             f"settings.ensemble is {st.ensemble}")
+    tasks = [(t, s, mck, None if init is None else ensemble_members(init)[i])
+             for t, ck, init in zip(trains, ckpts, starts) for i, s, mck in _member_tasks(st, st.ensemble, ck)]
     out = Parallel(n_jobs=st.jobs, backend="loky", verbose=10 if progress else 0)(
-        delayed(train_degree)(t, settings=s, checkpoint_dir=ck, resume=resume) for t, s, ck in tasks)
+        delayed(train_degree)(t, settings=s, checkpoint_dir=ck, resume=resume, init_model=m)
+        for t, s, ck, m in tasks)
     for j in range(len(trains)):
         part = out[j * st.ensemble:(j + 1) * st.ensemble]
         yield SeedEnsemble.from_models([m for m, _ in part]).eval(), ensemble_history([h for _, h in part])
@@ -542,8 +579,14 @@ def run_degree_experiments(
     transfer_methods: Iterable[str] | None = None,
     checkpoint_dir: str | Path | None = None,
     resume: bool = False,
+    init_models: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train and evaluate everything Tables 11-14 and Fig. 14 report; JSON-serialisable results.
+
+    ``init_models``: a directory whose ``stage2_<defect>_<vehicle>.pt`` warm-start the 4-wheelset
+    stage-2 models (:func:`load_warm_start`; a fresh optimizer at ``settings.lr``); their
+    versions go to ``setup.per_defect.<defect>.initialised_from``. The other tables' networks
+    start afresh.
 
     ``checkpoint_dir``: the 4-wheelset stage-2 models (the long phase) keep checkpoints in
     ``checkpoint_dir/<defect>_<vehicle>/`` (a seed ensemble: ``member<i>/``); with ``resume``
@@ -633,8 +676,14 @@ def run_degree_experiments(
         for v in vehicles:
             _log(f"{defect} {v}: stage 2, 4 wheelsets ({len(train_of[v])} train / {len(test_of[v])} test)", progress)
         ckpts = None if checkpoint_dir is None else [Path(checkpoint_dir) / f"{defect}_{v}" for v in vehicles]
+        inits = None
+        if init_models is not None:
+            warm = [load_warm_start(Path(init_models) / f"stage2_{defect}_{v}.pt", defect, v, train_of[v])
+                    for v in vehicles]
+            inits = [m for m, _ in warm]
+            res["setup"]["per_defect"][defect]["initialised_from"] = {v: ver for v, (_, ver) in zip(vehicles, warm)}
         for v, (m4, h4) in zip(vehicles, _train_vehicles([train_of[v] for v in vehicles], st, progress,
-                                                         ckpts, resume)):
+                                                         ckpts, resume, inits)):
             models4[defect, v] = m4
             met = evaluate_degree(m4, test_of[v])
             met["best_epoch"], met["val_accuracy"] = best_epoch_and_val_accuracy(h4)
@@ -655,7 +704,9 @@ def run_degree_experiments(
                     "test_accuracy": met["accuracy"], "macro_precision": met["macro_precision"],
                     "macro_recall": met["macro_recall"], "val_accuracy": met["val_accuracy"],
                     "test_speeds_kmh": [float(s) for s in test_speeds_kmh], "n_train": len(train_of[v]),
-                    "n_test": len(test_of[v])}, st)
+                    "n_test": len(test_of[v])}, st,
+                    extra={"initialised_from": ver} if (ver := (res["setup"]["per_defect"][defect].get(
+                        "initialised_from") or {}).get(v)) else None)
                 save_torch_model(out / f"stage2_{defect}_{v}.pt", m4, meta)
             save()
     if "14" in tables and len(vehicles) >= 2:  # phase 2: transfer

@@ -222,6 +222,11 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
                 f"{s.get('transfer_epochs')} epochs, k = {s.get('k_scale')}, target BatchNorm "
                 f"{s.get('target_batchnorm')}; {seeds}")
 
+    def warm_start(v: dict[str, Any]) -> str:
+        warm = v.get("initialised_from") or {}
+        return ("; the 4-wheelset models warm-started from " + ", ".join(f"`{x}`" for x in warm.values())
+                if warm else "")
+
     per_defect = setup.get("per_defect") or {}
     distinct = {json.dumps(v, sort_keys=True) for v in per_defect.values()}
     if len(distinct) > 1:
@@ -234,10 +239,12 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
             jit = (f" from {sp.get('span_before_m')} m ahead, trained for a start off by up to "
                    f"+-{sp['start_jitter_m']:g} m" if sp.get("start_jitter_m") else "")
             inp = f"{sp.get('samples')} samples over {sp.get('span_length_m')} m{jit}; " + (", ".join(opts) or "raw")
-            lines.append(f"| {DEFECT_TITLES.get(d, d)} | {_dirs(str(v.get('dataset')))} | {inp} | {network(v.get('settings') or {})} |")
+            lines.append(f"| {DEFECT_TITLES.get(d, d)} | {_dirs(str(v.get('dataset')))} | {inp} | "
+                         f"{network(v.get('settings') or {})}{warm_start(v)} |")
         lines.append("")
     elif setup.get("settings"):
-        lines += [f"Network: {network(setup['settings'])}.", ""]
+        only = next(iter(per_defect.values()), {})
+        lines += [f"Network: {network(setup['settings'])}{warm_start(only)}.", ""]
     defects = [d for d in ("corrugation", "fastener_looseness", "ca_void")
                if any(d in results.get(t, {}) for t in ("table11", "table12", "table13", "table14", "confusion"))]
 

@@ -166,33 +166,17 @@ def _gains(span: Any, data_dir: Any, vehicles: list[str], workers: int, progress
     return vehicle_gains(dataset_dirs(data_dir)[0], vehicles, workers, progress)
 
 
-def _init_model(path: str | None, defect: str, vehicle: str, data: Any, span: Any) -> tuple[Any, dict[str, Any]]:
-    """The stage-2 model of ``--init-model`` (or None) and the metadata entry that names it.
-
-    Raises ValueError naming what does not match: defect, vehicle, input shape, sampling rate
-    or the span settings the inputs are built with."""
+def _init_model(path: str | None, defect: str, vehicle: str, data: Any) -> tuple[Any, dict[str, Any]]:
+    """The stage-2 model of ``--init-model`` (or None) and the metadata entry that names it."""
     if path is None:
         return None, {}
-    from rail_detect.degree_estimator import DegreeModel
-    from rail_detect.model_store import ModelFileError, file_sha256, load_torch_model
+    from rail_detect.degree_pipeline import load_warm_start
 
-    shape = (data.X.shape[1], data.X.shape[2], data.X.shape[3] - 2 * data.margin)
     try:
-        model, meta = load_torch_model(path, expected_kind=f"stage2_degree/{defect}", expected_input_shape=shape,
-                                       expected_sampling_rate_hz=data.fs_hz)
-    except ModelFileError as exc:
+        model, version = load_warm_start(path, defect, vehicle, data)
+    except ValueError as exc:
         raise ValueError(f"--init-model: {exc}") from None
-    if meta.vehicle_type != vehicle:
-        raise ValueError(f"--init-model {path} was trained on vehicle {meta.vehicle_type!r}; this run trains "
-                         f"{vehicle!r} (use that vehicle's model, or stage 3 to adapt across vehicles)")
-    theirs = dict((meta.extra or {}).get("span", {}))
-    ours = span.to_dict()
-    diff = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
-    if diff:
-        raise ValueError(f"--init-model {path} was trained on inputs built with other span settings: "
-                         + ", ".join(f"{k} {theirs.get(k)!r} (here {ours.get(k)!r})" for k in diff))
-    p = Path(path)
-    return model, {"initialised_from": DegreeModel(model, meta, p, file_sha256(p)).version}
+    return model, {"initialised_from": version}
 
 
 def cmd_stage2(args: argparse.Namespace) -> int | str:
@@ -221,7 +205,7 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
         return f"railmon train stage2: {exc}"
     try:
         st = _settings(args)
-        init, init_extra = _init_model(args.init_model, args.defect, vehicle, data, span)
+        init, init_extra = _init_model(args.init_model, args.defect, vehicle, data)
     except ValueError as exc:
         return f"railmon train stage2: {exc}"
     out = Path(args.out)
@@ -330,6 +314,10 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--degree-resume", action="store_true",
                    help="with --degree-checkpoints: go on from them (the same command run again, or with more "
                         "epochs); the models equal those of one uninterrupted run")
+    p.add_argument("--degree-init-models", default=None, metavar="DIR",
+                   help="warm-start the 4-wheelset stage-2 models from DIR/stage2_<defect>_<vehicle>.pt (same "
+                        "span and network settings; a fresh optimizer at the settings' lr; 'shipped': the "
+                        "shipped models); the report names them")
     p.add_argument("--degree-results", nargs="+", default=None,
                    help="write the report from existing degree_results.json file(s) (merged) instead of training")
     p.add_argument("--degree-settings", default=None,
@@ -347,6 +335,15 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--degree-start-jitter", type=float, default=0.0, metavar="M",
                    help="with --degree-models: read each run with its span start drawn within +-M m of the exact "
                         "one, as a stage-1 span start gives it (default 0: exact)")
+
+
+def _init_dir(name: str | None) -> Path | None:
+    """``--degree-init-models``: a directory, or the shipped models for 'shipped'."""
+    if name != "shipped":
+        return None if name is None else Path(name)
+    from rail_detect.degree_estimator import default_model_dir
+
+    return default_model_dir()
 
 
 def evaluate_degree(args: argparse.Namespace) -> int | str:
@@ -388,6 +385,7 @@ def evaluate_degree(args: argparse.Namespace) -> int | str:
             transfer_methods=getattr(args, "degree_transfer_methods", None),
             checkpoint_dir=getattr(args, "degree_checkpoints", None),
             resume=bool(getattr(args, "degree_resume", False)),
+            init_models=_init_dir(getattr(args, "degree_init_models", None)),
             progress=not getattr(args, "no_progress", False))
     except (ValueError, FileNotFoundError, TypeError) as exc:
         return f"railmon evaluate: {exc}"
