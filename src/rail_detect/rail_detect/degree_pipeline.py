@@ -216,11 +216,7 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
     Returns the model (CPU, eval mode) and the history of :func:`fit_degree_model`.
     """
     st = settings or DegreeTrainSettings()
-    inits: list[nn.Module | None] = [None] * max(st.ensemble, 1)
-    if init_model is not None:
-        inits = ensemble_members(init_model)
-        if len(inits) != max(st.ensemble, 1):
-            raise ValueError(f"init_model has {len(inits)} member network(s); settings.ensemble is {st.ensemble}")
+    inits = _warm_members(init_model, st.ensemble)
     if st.ensemble > 1:
         members, hists = _per_member(st, st.ensemble, checkpoint_dir, lambda i, st_i, ck: train_degree(
             train, architecture=architecture, n_wheelsets=n_wheelsets, settings=st_i, checkpoint_dir=ck,
@@ -244,6 +240,17 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
         checkpoint_dir=checkpoint_dir, resume=resume,
         progress=progress, device=device, num_threads=st.num_threads)
+
+
+def _warm_members(init_model: nn.Module | None, k: int) -> list[nn.Module | None]:
+    """The network each of ``k`` ensemble members (one network: ``k`` <= 1) starts from:
+    ``init_model``'s members in order, or None each without one."""
+    if init_model is None:
+        return [None] * max(k, 1)
+    members = ensemble_members(init_model)
+    if len(members) != max(k, 1):
+        raise ValueError(f"init_model has {len(members)} member network(s); settings.ensemble is {k}")
+    return list(members)
 
 
 def load_warm_start(path: str | Path, defect: str, vehicle: str, data: DegreeData) -> tuple[nn.Module, str]:
@@ -317,12 +324,9 @@ def _train_vehicles(trains: Sequence[DegreeData], st: DegreeTrainSettings, progr
         return
     from joblib import Parallel, delayed
 
-    for init in starts:
-        if init is not None and len(ensemble_members(init)) != st.ensemble:
-            raise ValueError(f"init model has {len(ensemble_members(init))} member network(s); "
-                             f"settings.ensemble is {st.ensemble}")
-    tasks = [(t, s, mck, None if init is None else ensemble_members(init)[i])
-             for t, ck, init in zip(trains, ckpts, starts) for i, s, mck in _member_tasks(st, st.ensemble, ck)]
+    member_inits = [_warm_members(init, st.ensemble) for init in starts]
+    tasks = [(t, s, mck, warm[i]) for t, ck, warm in zip(trains, ckpts, member_inits)
+             for i, s, mck in _member_tasks(st, st.ensemble, ck)]
     out = Parallel(n_jobs=st.jobs, backend="loky", verbose=10 if progress else 0)(
         delayed(train_degree)(t, settings=s, checkpoint_dir=ck, resume=resume, init_model=m)
         for t, s, ck, m in tasks)
@@ -676,12 +680,13 @@ def run_degree_experiments(
         for v in vehicles:
             _log(f"{defect} {v}: stage 2, 4 wheelsets ({len(train_of[v])} train / {len(test_of[v])} test)", progress)
         ckpts = None if checkpoint_dir is None else [Path(checkpoint_dir) / f"{defect}_{v}" for v in vehicles]
-        inits = None
+        inits, warm_from = None, {}
         if init_models is not None:
             warm = [load_warm_start(Path(init_models) / f"stage2_{defect}_{v}.pt", defect, v, train_of[v])
                     for v in vehicles]
             inits = [m for m, _ in warm]
-            res["setup"]["per_defect"][defect]["initialised_from"] = {v: ver for v, (_, ver) in zip(vehicles, warm)}
+            warm_from = {v: ver for v, (_, ver) in zip(vehicles, warm)}
+            res["setup"]["per_defect"][defect]["initialised_from"] = warm_from
         for v, (m4, h4) in zip(vehicles, _train_vehicles([train_of[v] for v in vehicles], st, progress,
                                                          ckpts, resume, inits)):
             models4[defect, v] = m4
@@ -705,8 +710,7 @@ def run_degree_experiments(
                     "macro_recall": met["macro_recall"], "val_accuracy": met["val_accuracy"],
                     "test_speeds_kmh": [float(s) for s in test_speeds_kmh], "n_train": len(train_of[v]),
                     "n_test": len(test_of[v])}, st,
-                    extra={"initialised_from": ver} if (ver := (res["setup"]["per_defect"][defect].get(
-                        "initialised_from") or {}).get(v)) else None)
+                    extra={"initialised_from": warm_from[v]} if v in warm_from else None)
                 save_torch_model(out / f"stage2_{defect}_{v}.pt", m4, meta)
             save()
     if "14" in tables and len(vehicles) >= 2:  # phase 2: transfer
