@@ -107,7 +107,7 @@ def _shipped(repeats: int) -> None:
     from rail_sim.dataset.sweep import SweepConfig
 
     sweep = {"name": "latency", "seed": 1, "vehicles": ["CRH3"], "psds": ["chinese_hsr"], "speeds_kmh": [300],
-             "seeds_per_speed": 1, "sampling_hz": 10000, "track": {"length_m": 40, "defect_start_m": 6},
+             "seeds_per_speed": 1, "sampling_hz": 10000, "track": {"length_m": 52, "defect_start_m": 8},
              "healthy_twins": True,
              "defects": {"rail_corrugation": {"depth_mm": [0.08], "wavelength_m": [0.13], "length_m": 6}}}
     est = DegreeEstimator.from_directory()
@@ -127,10 +127,9 @@ def _shipped(repeats: int) -> None:
     print(f"shipped models, DegreeEstimator.estimate on {len(blocks)} blocks of 0.1 s (CRH3, 300 km/h):")
     for defect in ("corrugation", "fastener_looseness", "ca_void"):
         m, _, _ = est.select(defect, "CRH3")
-        span = float(m.metadata.span_length_m)
-        before = float(m.metadata.extra.get("span", {}).get("span_before_m", 1.0))
+        lo, hi = est.span_of(defect, start, "CRH3")  # the span with its margins
         ref = wheelset_span_records(twin.accel, twin.sample_rate_hz, twin.speed_mps, twin.start_mileage_m,
-                                    twin.wheelset_offsets_m, start - before, span)
+                                    twin.wheelset_offsets_m, lo, hi - lo)
         med, p90 = _time(lambda: est.estimate(defect, start, blocks, ref, reference_speed_mps=twin.speed_mps),
                          max(5, repeats // 5))
         k = len(ensemble_members(m.model))

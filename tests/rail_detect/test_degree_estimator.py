@@ -223,3 +223,47 @@ def test_a_gain_normalised_corrugation_model_carries_its_gain_and_streams_its_tr
         DegreeEstimator([tmp_path / "stage2_corrugation_nogain.pt"]).estimate(
             "rail_corrugation", start, _blocks(run, 500, "CRH3"), _reference(twin, start - 1.0, 8.0),
             reference_speed_mps=twin.speed_mps)
+
+
+def test_a_model_trained_for_an_uncertain_start_reads_its_training_input_from_the_stream(tiny_dataset, tmp_path):
+    """Trained with ``start_jitter_m`` > 0, a model learnt from spans cut out of inputs built with
+    margins; the stream path builds the same margins and cuts the same span from them."""
+    from dataclasses import replace
+
+    span = replace(SPAN, span_before_m=1.5, start_jitter_m=0.5, measured_minus_reference=True,
+                   reference_rms_normalise=True)
+    d = build_degree_data(tiny_dataset, "ca_void", span, progress=False)
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    torch.manual_seed(0)
+    m2 = build_model("proposed", "ca_void", 4, st).eval()
+    save_torch_model(tmp_path / "stage2_ca_void_CRH3.pt", m2, stage2_metadata(m2, d, "CRH3", {}, st))
+    est = DegreeEstimator.from_directory(tmp_path)
+    with Dataset(tiny_dataset) as ds:
+        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
+        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    start = spec.defect["start_m"]
+    # the buffer must hold the margins: 1.5 m + 0.5 m ahead of the defect, 8 m + 2 x 0.5 m in all
+    lo, hi = est.span_of("ca_void", start, "CRH3")
+    assert (lo, hi) == pytest.approx((start - 2.0, start + 7.0), abs=1e-9)
+    blocks = _blocks(run, 250, "CRH3")
+    x, model, stage, _ = est.input_of("ca_void", start, blocks, _reference(twin, lo, hi - lo),
+                                      reference_speed_mps=twin.speed_mps)
+    j = int(np.flatnonzero(d.run_id == spec.run_id)[0])
+    trained = d.centred().X[j]
+    assert x.shape == trained.shape == (4, 5, 512) and x.dtype == np.float32 and stage == "resnet"
+    np.testing.assert_allclose(x, trained, rtol=0, atol=1e-5 * float(np.abs(trained).max()))
+    # the span built without the margins (what the stream path read before) is another input:
+    # the band-limited resampling depends on the length of the record it resamples
+    plain = build_degree_data(tiny_dataset, "ca_void", replace(span, start_jitter_m=0.0), progress=False).X[j]
+    # (here 0.4 % RMS; 1-5 % on the shipped fastener models' spans at 10 kHz)
+    assert float(np.abs(plain - trained).max()) > 100 * 1e-5 * float(np.abs(trained).max())
+    e = est.estimate("ca_void", start, blocks, _reference(twin, lo, hi - lo), reference_speed_mps=twin.speed_mps)
+    with torch.no_grad():
+        p = torch.softmax(m2(torch.as_tensor(trained[None])), 1)[0].numpy()
+    assert e.label == int(p.argmax()) and e.confidence == pytest.approx(float(p.max()), rel=1e-4)
+    # the estimate is for the span proper
+    assert e.span_start_m == pytest.approx(start - 1.5) and e.span_length_m == 8.0
+    # blocks that hold the span proper but not its margins are refused
+    ahead = next(k for k, b in enumerate(blocks) if b.mileage_m > lo + 0.1)
+    with pytest.raises(ValueError, match="blocks cover"):
+        est.input_of("ca_void", start, blocks[ahead:], _reference(twin, lo, hi - lo), reference_speed_mps=twin.speed_mps)

@@ -140,7 +140,8 @@ class DegreeSpanConfig:
         of track on each side (``round(start_jitter_m / (span_length_m / samples))``) and
         training crops each one at a uniformly drawn offset in ``[-margin, margin]`` samples per
         epoch (:attr:`DegreeData.margin`). ``span_before_m`` must then leave room ahead of the
-        defect for the earliest start. Space alignment only. The node reads the span proper.
+        defect for the earliest start. Space alignment only. The node builds the same margins
+        and reads the span cut from their centre (the FFT resampling depends on the record length).
     """
 
     span_length_m: float = 12.0
@@ -274,13 +275,20 @@ class DegreeData:
         """The inputs proper (span start exactly ``span_before_m`` ahead of the defect start)."""
         return self if self.margin == 0 else self.crops(np.full(len(self), self.margin))
 
-    def jittered(self, seed: int) -> "DegreeData":
-        """Each sample cut at a start drawn uniformly within the margins (``seed``): the span as a
-        stage-1 start off by up to ``config.start_jitter_m`` gives it."""
+    def jittered(self, seed: int, within_m: float | None = None) -> "DegreeData":
+        """Each sample cut at a start drawn uniformly within ``within_m`` (m; default
+        ``config.start_jitter_m``, the whole margins) of the exact one (``seed``): the span as a
+        stage-1 start off by up to that much gives it. ``within_m`` 0 gives :meth:`centred`."""
         if self.margin == 0:
             return self
+        w = self.margin
+        if within_m is not None:
+            w = int(round(float(within_m) * self.config.samples / self.config.span_length_m))
+            if not 0 <= w <= self.margin:
+                raise ValueError(f"within_m must be in [0, {self.config.start_jitter_m:g}] m (the margins); "
+                                 f"got {within_m!r}")
         rng = np.random.default_rng(seed)
-        return self.crops(rng.integers(0, 2 * self.margin + 1, len(self)))
+        return self.crops(self.margin + rng.integers(-w, w + 1, len(self)))
 
     def subset(self, mask: np.ndarray) -> "DegreeData":
         """Samples selected by a boolean mask or an index array."""

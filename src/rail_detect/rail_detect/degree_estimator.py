@@ -7,8 +7,9 @@ After stage 1 reports a defect type over a span of track, :class:`DegreeEstimato
    (``stage="transfer"``); failing both, a stage-2 model of another vehicle (``stage="resnet"``,
    ``vehicle_mismatch=True``);
 2. cuts the model's span (``span_length_m`` of its metadata, starting ``span_before_m`` ahead of
-   the defect start) from the buffered :class:`~rail_msgs_py.codecs.AccelerationBlock` records
-   of every wheelset in passage order, decimating when the stream is faster than the model;
+   the defect start, with the margins its training inputs were built with) from the buffered
+   :class:`~rail_msgs_py.codecs.AccelerationBlock` records of every wheelset in passage order,
+   decimating when the stream is faster than the model;
 3. builds the 5-channel input with the normal-condition reference of the same span
    (arrays, or a :class:`rail_features.reference.TrackReference`) and, for corrugation, the
    wavelength estimated from the measured vertical accelerations (or the one stage 1 gives);
@@ -21,7 +22,7 @@ No rclpy here; the node passes blocks and gets a dataclass back.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -30,7 +31,7 @@ import torch
 
 from .degree_classes import DegreeClasses
 from .degree_data import (DEFECT_OF_LABEL, DegreeSpanConfig, decimate_record, estimate_wavelength_m,
-                          transform_input, wheelset_span_records)
+                          normalise_reference_rms, transform_input, wheelset_span_records)
 from .degree_input import build_degree_input
 from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_model
 
@@ -195,20 +196,31 @@ class DegreeEstimator:
         return fallback[0], ("resnet" if fallback[0].stage == 2 else "transfer"), True
 
     def span_of(self, defect: str, defect_start_m: float, vehicle_type: str) -> tuple[float, float]:
-        """Track span ``(start_m, end_m)`` the chosen model reads; the buffer must cover it for all wheelsets."""
+        """Track ``(start_m, end_m)`` the chosen model's input is built over; the buffer must cover
+        it for all wheelsets. For a model trained for an uncertain start (``start_jitter_m`` > 0)
+        this is its span with the margins its training inputs were built with (see :meth:`input_of`)."""
         m, _, _ = self.select(defect, vehicle_type)
-        start = float(defect_start_m) - self._before(m)
-        return start, start + float(m.metadata.span_length_m)
+        build = self.span_config(m).with_margin()
+        start = float(defect_start_m) - build.span_before_m
+        return start, start + build.span_length_m
+
+    def span_config(self, m: DegreeModel) -> DegreeSpanConfig:
+        """The span configuration model ``m`` was trained with (metadata ``extra.span``), with
+        this estimator's ``span_before_m`` when one is given."""
+        meta = m.metadata
+        cfg = DegreeSpanConfig(**{"span_length_m": float(meta.span_length_m), "samples": int(meta.input_shape[2]),
+                                  **meta.extra.get("span", {})})
+        if int(cfg.samples) != int(m.metadata.input_shape[2]) or \
+                not math.isclose(cfg.span_length_m, float(m.metadata.span_length_m)):
+            raise ModelFileError(f"{m.path.name}: span settings ({cfg.samples} samples over {cfg.span_length_m} m) "
+                                 f"do not match the input shape {tuple(m.metadata.input_shape)} / span_length_m "
+                                 f"{m.metadata.span_length_m}")
+        return cfg if self.span_before_m is None else replace(cfg, span_before_m=self.span_before_m)
 
     def start_jitter_of(self, defect: str, vehicle_type: str) -> float:
         """Start uncertainty (m) the chosen model was trained for (its span's ``start_jitter_m``)."""
         m, _, _ = self.select(defect, vehicle_type)
         return float(m.metadata.extra.get("span", {}).get("start_jitter_m", 0.0))
-
-    def _before(self, m: DegreeModel) -> float:
-        if self.span_before_m is not None:
-            return self.span_before_m
-        return float(m.metadata.extra.get("span", {}).get("span_before_m", 1.0))
 
     def estimate(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
                  reference_speed_mps: float | None = None, vehicle_type: str | None = None,
@@ -224,9 +236,9 @@ class DegreeEstimator:
         defect_start_m : float
             Track coordinate of the defect start (stage-1 span start), m.
         blocks : sequence of AccelerationBlock
-            Consecutive blocks covering the span for every wheelset.
+            Consecutive blocks covering :meth:`span_of` for every wheelset.
         reference : ndarray (n_wheelsets, 2, n_ref) or TrackReference
-            Normal-condition vertical / lateral accelerations over the same span (from the span
+            Normal-condition vertical / lateral accelerations over :meth:`span_of` (from its
             start), m/s^2, at the stream's rate; with an array give ``reference_speed_mps``.
         vehicle_type : str, optional
             Running vehicle type (default: the blocks' ``vehicle_type``).
@@ -241,15 +253,46 @@ class DegreeEstimator:
             Blocks that do not cover the span, a reference of the wrong shape, or a rate the
             model cannot be fed.
         """
+        x, chosen, stage, mismatch = self.input_of(defect, defect_start_m, blocks, reference, reference_speed_mps,
+                                                   vehicle_type, wavelength_m, corrugation_length_m)
+        meta = chosen.metadata
+        with torch.no_grad():
+            prob = torch.softmax(chosen.model(torch.as_tensor(x[None])), dim=1)[0].numpy()
+        label = int(prob.argmax())
+        classes = DegreeClasses.from_dict(meta.class_definitions)
+        cfg = self.span_config(chosen)
+        return DegreeEstimate(defect=chosen.defect, degree=float(classes.value_of(label)), unit=classes.unit,
+                              quantity=classes.quantity, label=label, confidence=float(prob[label]),
+                              stage=stage, model_version=chosen.version, model_vehicle_type=meta.vehicle_type,
+                              vehicle_mismatch=mismatch, span_start_m=float(defect_start_m) - cfg.span_before_m,
+                              span_length_m=float(cfg.span_length_m))
+
+    def input_of(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
+                 reference_speed_mps: float | None = None, vehicle_type: str | None = None,
+                 wavelength_m: float | Sequence[float] | None = None,
+                 corrugation_length_m: float | None = None) -> tuple[np.ndarray, DegreeModel, str, bool]:
+        """The input the chosen model reads: ``(x, model, stage name, vehicle_mismatch)``, ``x`` of
+        shape ``(n_wheelsets, 5, L)`` float32 (parameters as :meth:`estimate`).
+
+        The input is built exactly as the model's training inputs were. A model trained for an
+        uncertain start (``start_jitter_m`` > 0) learnt from inputs built over its span plus
+        margins of ``start_jitter_m`` on each side and then cut to the span
+        (:class:`~rail_detect.degree_data.DegreeData`); the band-limited resampling to the
+        distance grid depends on the length of the record it resamples, so the span is built
+        with the same margins and cut at its centre here too (the buffer must hold the margins,
+        :meth:`span_of`).
+        """
         vt = vehicle_type if vehicle_type is not None else str(getattr(blocks[0], "vehicle_type", ""))
         chosen, stage, mismatch = self.select(defect, vt)
         meta = chosen.metadata
-        span_len = float(meta.span_length_m)
-        before = self._before(chosen)
-        start = float(defect_start_m) - before
-        data, channels, fs, mil0, speed, offsets = concatenate_blocks(
-            self._blocks_for(blocks, start, span_len, int(meta.input_shape[0])))
+        cfg = self.span_config(chosen)
+        margin = cfg.margin_samples
+        build = cfg.with_margin()
+        span_len = float(build.span_length_m)
+        start = float(defect_start_m) - build.span_before_m
         nw_model = int(meta.input_shape[0])
+        data, channels, fs, mil0, speed, offsets = concatenate_blocks(
+            self._blocks_for(blocks, start, span_len, nw_model))
         nw = offsets.size
         if nw < nw_model:
             raise ValueError(f"the stream has {nw} wheelsets; model {chosen.path.name} needs {nw_model}")
@@ -265,30 +308,26 @@ class DegreeEstimator:
         meas, fs_used = decimate_record(data, fs, model_fs)
         rec = wheelset_span_records(meas, fs_used, speed, mil0, offsets, start, span_len)[:nw_model]
         ref, v_ref = self._reference(reference, reference_speed_mps, start, span_len, fs, model_fs, nw_model)
-        span_cfg = DegreeSpanConfig(**meta.extra.get("span", {}))
-        key = chosen.defect
         lam: Any = None
-        if key == "corrugation":
+        if chosen.defect == "corrugation":
             if wavelength_m is not None:
                 lam = wavelength_m
             else:
-                length = min(corrugation_length_m or span_len - before, span_len - before)
+                after = span_len - build.span_before_m
+                length = min(corrugation_length_m or after, after)
                 corr = wheelset_span_records(meas, fs_used, speed, mil0, offsets, float(defect_start_m), length)
-                lam = np.array([estimate_wavelength_m(corr[w, 0], fs_used, speed, span_cfg.wavelength_trials,
-                                                      method=span_cfg.wavelength_method) for w in range(nw_model)])
-        x = build_degree_input(rec, ref, fs_used, speed, lam, span_len, int(meta.input_shape[2]),
-                               span_cfg.alignment, reference_speed_mps=v_ref)
-        gain = self.gain_of(chosen) if span_cfg.gain_normalise else None
-        x = transform_input(x, span_cfg, gain=gain, speed_mps=speed,
+                lam = np.array([estimate_wavelength_m(corr[w, 0], fs_used, speed, cfg.wavelength_trials,
+                                                      method=cfg.wavelength_method) for w in range(nw_model)])
+        x = build_degree_input(rec, ref, fs_used, speed, lam, span_len, int(build.samples),
+                               cfg.alignment, reference_speed_mps=v_ref)
+        gain = self.gain_of(chosen) if cfg.gain_normalise else None
+        x = transform_input(x, build, gain=gain, speed_mps=speed,
                             wavelength_m=None if lam is None else np.broadcast_to(np.asarray(lam, float), (nw_model,)))
-        with torch.no_grad():
-            prob = torch.softmax(chosen.model(torch.as_tensor(x[None])), dim=1)[0].numpy()
-        label = int(prob.argmax())
-        classes = DegreeClasses.from_dict(meta.class_definitions)
-        return DegreeEstimate(defect=key, degree=float(classes.value_of(label)), unit=classes.unit,
-                              quantity=classes.quantity, label=label, confidence=float(prob[label]),
-                              stage=stage, model_version=chosen.version, model_vehicle_type=meta.vehicle_type,
-                              vehicle_mismatch=mismatch, span_start_m=start, span_length_m=span_len)
+        if margin:
+            x = np.ascontiguousarray(x[..., margin:margin + int(cfg.samples)], dtype=np.float32)
+            if cfg.reference_rms_normalise:
+                normalise_reference_rms(x)  # as DegreeData.crops: each cut by its own reference RMS
+        return x, chosen, stage, mismatch
 
     def corrugation_gains(self) -> dict[str, Any]:
         """Vehicle type -> CorrugationGain carried by the corrugation models (stage 2 first, then

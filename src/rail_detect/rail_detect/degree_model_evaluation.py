@@ -3,8 +3,9 @@
 :func:`evaluate_degree_models` runs every ``stage2_*.pt`` / ``stage3_*.pt`` of a model
 directory (default: the shipped models) on the defective runs of a :mod:`rail_sim.dataset`
 dataset that match the model: its defect type and the vehicle it was trained or adapted for.
-Each model's inputs are built as its metadata says (span configuration, and the corrugation
-gain it carries), so a model is read exactly as the detector node reads it. The question it
+Each model's inputs are built as its metadata says (span configuration with the margins of its
+training inputs, and the corrugation gain it carries), so a model is read exactly as the detector
+node reads it. The question it
 answers is "how do these models do on runs they were not trained on": another sweep, other
 irregularity seeds, or defect cases outside the training sweep (one-rail fastener looseness).
 
@@ -63,7 +64,9 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     start_jitter_m : float, default 0
         Read each run with its span start drawn uniformly within this many metres of the
         model's exact start (``seed``), as the node gets it from the stage-1 span: how much of
-        the accuracy survives a misplaced start. 0: the exact start.
+        the accuracy survives a misplaced start. 0: the exact start. The inputs are built with
+        the margins the model's training inputs had (its span's ``start_jitter_m``), as the
+        node builds them, and cut from those.
 
     Returns
     -------
@@ -93,9 +96,12 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     skipped: dict[str, str] = {}
     for m in chosen:
         meta = m.metadata
-        # the rate the model was trained at: a faster dataset is decimated, a slower one skipped
-        span = replace(DegreeSpanConfig(**meta.extra["span"]), sampling_hz=float(meta.sampling_rate_hz),
-                       start_jitter_m=float(start_jitter_m))
+        # the rate the model was trained at: a faster dataset is decimated, a slower one skipped;
+        # the inputs are built with the margins of the model's training inputs (as the node builds
+        # them: the resampling depends on the record length), or wider ones for a wider jitter
+        trained = DegreeSpanConfig(**meta.extra["span"])
+        span = replace(trained, sampling_hz=float(meta.sampling_rate_hz),
+                       start_jitter_m=max(float(start_jitter_m), trained.start_jitter_m))
         vehicle = meta.vehicle_type
         key = (m.defect, span, vehicle)
         if key not in cache:
@@ -109,7 +115,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         if isinstance(data, str):
             skipped[m.path.name] = data
             continue
-        data = data.jittered(seed)
+        data = data.jittered(seed, within_m=float(start_jitter_m))
         row = {**_summary(m.model, data), "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
                "source_vehicle": meta.extra.get("source_vehicle_type"), "unit": degree_classes(m.defect).unit,
                "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist()))}
