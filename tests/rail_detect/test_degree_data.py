@@ -280,6 +280,12 @@ def test_jittered_crops_are_seeded_and_stay_inside_the_margins(tiny_dataset):
     for i, k in enumerate(ks):
         assert np.array_equal(cut.X[i], d.X[i, ..., k:k + 512])
     assert d.subset(np.array([True, False])).margin == d.margin
+    # a narrower jitter than the margins (a saved model read at other starts): within_m 0 is the
+    # centre, and the full margins draw the same starts as the default
+    assert np.array_equal(d.jittered(3, within_m=0.0).X, d.centred().X)
+    assert np.array_equal(d.jittered(3, within_m=JITTER.start_jitter_m).X, a.X)
+    with pytest.raises(ValueError, match=r"within_m must be in \[0, 0.5\] m"):
+        d.jittered(3, within_m=1.0)
 
 
 def test_rms_normalised_crops_read_as_the_node_normalises_the_span(tiny_dataset):
