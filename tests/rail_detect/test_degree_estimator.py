@@ -59,6 +59,13 @@ def _blocks(data, chunk: int, vehicle_type: str) -> list[AccelerationBlock]:
     return out
 
 
+def _ca_run(dataset):
+    """(run, spec, healthy twin) of the first CA run of a dataset."""
+    with Dataset(dataset) as ds:
+        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
+        return ds[i], ds.specs[i], ds[ds.twin_of(i)]
+
+
 def _reference(twin, start: float, span: float) -> np.ndarray:
     from rail_detect.degree_data import wheelset_span_records
 
@@ -69,9 +76,7 @@ def _reference(twin, start: float, span: float) -> np.ndarray:
 def test_estimator_attaches_the_degree_of_the_training_path_to_a_span_of_recorded_blocks(tiny_dataset, model_dir):
     out, d, m2, _ = model_dir
     est = DegreeEstimator.from_directory(out)
-    with Dataset(tiny_dataset) as ds:
-        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
-        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    run, spec, twin = _ca_run(tiny_dataset)
     start = spec.defect["start_m"]
     blocks = _blocks(run, 250, "CRH3")  # 0.1 s blocks, as the simulator node streams them
     ref = _reference(twin, start - 1.0, 8.0)
@@ -103,9 +108,7 @@ def test_a_seed_ensemble_model_file_gives_the_mean_probability_of_its_members(ti
     ens = SeedEnsemble.from_models([m2, m3]).eval()
     save_torch_model(tmp_path / "stage2_ca_void_CRH3.pt", ens, stage2_metadata(ens, d, "CRH3", {}, st))
     est = DegreeEstimator.from_directory(tmp_path)
-    with Dataset(tiny_dataset) as ds:
-        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
-        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    run, spec, twin = _ca_run(tiny_dataset)
     start = spec.defect["start_m"]
     e = est.estimate("ca_void", start, _blocks(run, 250, "CRH3"), _reference(twin, start - 1.0, 8.0),
                      reference_speed_mps=twin.speed_mps)
@@ -123,9 +126,7 @@ def test_estimator_uses_the_adapted_model_for_the_other_vehicle_type(tiny_datase
     assert stage == "transfer" and not mismatch and m.path.name == "stage3_ca_void_CRH3_to_CRH2.pt"
     m, stage, mismatch = est.select("ca_mortar_disengagement", "CRH380A")
     assert stage == "resnet" and mismatch
-    with Dataset(tiny_dataset) as ds:
-        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
-        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    run, spec, twin = _ca_run(tiny_dataset)
     blocks = _blocks(run, 250, "CRH2")
     e = est.estimate("ca_void", spec.defect["start_m"], blocks, _reference(twin, spec.defect["start_m"] - 1, 8.0),
                      reference_speed_mps=twin.speed_mps)
@@ -143,9 +144,7 @@ def test_estimator_uses_the_adapted_model_for_the_other_vehicle_type(tiny_datase
 def test_estimator_refuses_blocks_that_do_not_cover_the_span(tiny_dataset, model_dir):
     out, *_ = model_dir
     est = DegreeEstimator.from_directory(out)
-    with Dataset(tiny_dataset) as ds:
-        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
-        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    run, spec, twin = _ca_run(tiny_dataset)
     blocks = _blocks(run, 250, "CRH3")
     ref = _reference(twin, spec.defect["start_m"] - 1, 8.0)
     with pytest.raises(ValueError, match="blocks cover"):
@@ -161,9 +160,7 @@ def test_a_track_reference_of_the_healthy_run_gives_the_same_estimate_as_referen
 
     out, *_ = model_dir
     est = DegreeEstimator.from_directory(out)
-    with Dataset(tiny_dataset) as ds:
-        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
-        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    run, spec, twin = _ca_run(tiny_dataset)
     start = spec.defect["start_m"]
     blocks = _blocks(run, 250, "CRH3")
     mil = twin.wheelset_mileage()
@@ -238,9 +235,7 @@ def test_a_model_trained_for_an_uncertain_start_reads_its_training_input_from_th
     m2 = build_model("proposed", "ca_void", 4, st).eval()
     save_torch_model(tmp_path / "stage2_ca_void_CRH3.pt", m2, stage2_metadata(m2, d, "CRH3", {}, st))
     est = DegreeEstimator.from_directory(tmp_path)
-    with Dataset(tiny_dataset) as ds:
-        i = next(k for k, s in enumerate(ds.specs) if s.label == "ca_mortar_disengagement")
-        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    run, spec, twin = _ca_run(tiny_dataset)
     start = spec.defect["start_m"]
     # the buffer must hold the margins: 1.5 m + 0.5 m ahead of the defect, 8 m + 2 x 0.5 m in all
     lo, hi = est.span_of("ca_void", start, "CRH3")
