@@ -180,6 +180,36 @@ def test_the_report_gives_the_tables_again_for_shifted_span_starts(tmp_path):
 
 
 
+def test_rows_a_later_run_did_not_redo_are_named_with_the_run_behind_them(tmp_path):
+    """A later run of Tables 11 only replaces a defect's setup; its Table 14 rows stay those of
+    the earlier run, and the report says so (also after merging the merged file again)."""
+    from rail_detect.degree_pipeline import merge_results
+    from rail_detect.degree_report import experiments_wall_s
+
+    def setup(run_id, epochs, wall_s):
+        return {"dataset": "data/c", "span": {"samples": 512}, "settings": {"epochs": epochs, "patience": 80},
+                "run": run_id, "run_wall_s": wall_s}
+
+    first = {"setup": {"per_defect": {"corrugation": setup("a", 300, 3000.0)}},
+             "table11": {"corrugation": {"CRH3": {"4 wheelsets": 0.96}}},
+             "table14": {"corrugation": {"CRH3->CRH2": {"mfmm": 1.0}}}}
+    later = {"setup": {"per_defect": {"corrugation": setup("b", 150, 1200.0)}},
+             "table11": {"corrugation": {"CRH3": {"4 wheelsets": 0.98}}}}
+    res = merge_results(first, later)
+    assert res["setup"]["per_defect"]["corrugation"]["run"] == "b"
+    assert res["setup"]["rows_from"] == {"corrugation": {"table14": first["setup"]["per_defect"]["corrugation"]}}
+    assert experiments_wall_s(res["setup"]) == (4200.0, True)  # both runs stand behind rows
+    text = write_degree_report(res, tmp_path).read_text()
+    line = next(x for x in text.splitlines() if x.startswith("Rail corrugation (depth), Table 14: from an earlier run"))
+    assert "`data/c`" in line and "up to 300 epochs" in line and "150 epochs" not in line
+    # merged again with nothing new, the record stays; a run that redoes Table 14 clears it
+    assert merge_results(res)["setup"]["rows_from"] == res["setup"]["rows_from"]
+    redo = {"setup": {"per_defect": {"corrugation": setup("b", 150, 1200.0)}},
+            "table14": {"corrugation": {"CRH3->CRH2": {"mfmm": 0.99}}}}
+    assert "rows_from" not in merge_results(res, redo)["setup"]
+    assert merge_results(first)["setup"].get("rows_from") is None
+
+
 def test_the_reports_wall_time_counts_only_the_runs_behind_its_rows(tmp_path):
     from rail_detect.degree_pipeline import merge_results
     from rail_detect.degree_report import experiments_wall_s

@@ -533,9 +533,13 @@ def _per_defect_setup(r: dict[str, Any]) -> dict[str, Any]:
 def merge_results(*results: dict[str, Any]) -> dict[str, Any]:
     """Merge the results of several :func:`run_degree_experiments` calls (e.g. one per defect, or
     Tables 12-13 run apart from 11 and 14). Rows of a table merge cell by cell, later results
-    winning; ``setup.per_defect`` keeps each defect's dataset, input and training settings."""
+    winning; ``setup.per_defect`` keeps each defect's dataset, input and training settings (of
+    the last file that has the defect). Where a table's rows of a defect come from an earlier
+    file than that (a later run did not redo Table 14, say), ``setup.rows_from[defect][table]``
+    is the earlier file's setup of the defect, so the report can say which run stands behind them."""
     out: dict[str, Any] = {"table11": {}, "table12": {}, "table13": {}, "table14": {}, "confusion": {}, "setup": {}}
     per_defect: dict[str, Any] = {}
+    behind: dict[str, dict[str, Any]] = {}  # defect -> table -> setup of the file that last wrote its rows
     def merge_table(dst: dict[str, Any], src: dict[str, Any], cells: bool = True) -> None:
         for d, v in src.items():
             row = dst.setdefault(d, {})
@@ -546,20 +550,31 @@ def merge_results(*results: dict[str, Any]) -> dict[str, Any]:
                     row[k2] = v2
 
     for r in results:
+        setups = _per_defect_setup(r)
+        earlier = r.get("setup", {}).get("rows_from", {})  # a merged file's own record
         for key in ("table11", "table12", "table13", "table14", "confusion"):
             merge_table(out[key], r.get(key, {}), cells=key != "confusion")
+            for d in r.get(key, {}):
+                if d in setups:
+                    behind.setdefault(d, {})[key] = earlier.get(d, {}).get(key, setups[d])
         for table, rows in (r.get("jittered") or {}).items():  # the same tables, starts off
             merge_table(out.setdefault("jittered", {}).setdefault(table, {}), rows)
         setup = r.get("setup", {})
         counts = {**out["setup"].get("counts", {}), **setup.get("counts", {})}
         wall = out["setup"].get("wall_s", 0.0) + setup.get("wall_s", 0.0)
-        per_defect.update(_per_defect_setup(r))
+        per_defect.update(setups)
         tables = sorted(set(out["setup"].get("tables", [])) | set(setup.get("tables", [])))
         out["setup"].update(setup)
         if tables:
             out["setup"]["tables"] = tables
         out["setup"].update(counts=counts, wall_s=wall, per_defect=per_defect)
     out["setup"]["merged_results"] = len(results)
+    rows_from = {d: {t: v for t, v in tables.items() if v != per_defect.get(d)} for d, tables in behind.items()}
+    rows_from = {d: t for d, t in rows_from.items() if t}
+    if rows_from:
+        out["setup"]["rows_from"] = rows_from
+    else:
+        out["setup"].pop("rows_from", None)
     return out
 
 

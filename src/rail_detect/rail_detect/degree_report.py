@@ -155,8 +155,9 @@ def experiments_wall_s(setup: dict[str, Any]) -> tuple[float | None, bool]:
     merged file, replaced rows included (not exact).
     """
     per_defect = setup.get("per_defect") or {}
-    if per_defect and all("run_wall_s" in v for v in per_defect.values()):
-        runs = {v["run"]: float(v["run_wall_s"]) for v in per_defect.values()}
+    behind = list(per_defect.values()) + [v for t in (setup.get("rows_from") or {}).values() for v in t.values()]
+    if per_defect and all("run_wall_s" in v for v in behind):
+        runs = {v["run"]: float(v["run_wall_s"]) for v in behind}
         return sum(runs.values()), True
     wall = setup.get("wall_s")
     return (None if wall is None else float(wall)), setup.get("merged_results", 1) <= 1
@@ -245,6 +246,13 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
     elif setup.get("settings"):
         only = next(iter(per_defect.values()), {})
         lines += [f"Network: {network(setup['settings'])}{warm_start(only)}.", ""]
+    table_names = {"table11": "Table 11", "table12": "Table 12", "table13": "Table 13", "table14": "Table 14",
+                   "confusion": "Fig. 14"}
+    for d, tables in (setup.get("rows_from") or {}).items():
+        for t, v in tables.items():
+            lines += [f"{DEFECT_TITLES.get(d, d)}, {table_names.get(t, t)}: from an earlier run ("
+                      f"{_dirs(str(v.get('dataset')))}; {network(v.get('settings') or {})}{warm_start(v)}), "
+                      "not the run described above.", ""]
     defects = [d for d in ("corrugation", "fastener_looseness", "ca_void")
                if any(d in results.get(t, {}) for t in ("table11", "table12", "table13", "table14", "confusion"))]
 
