@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import pytest
 
-from rail_detect.degree_stream_cases import StreamCase, _scenario, default_cases, read_stream_cases, summarise
+from rail_detect.degree_stream_cases import (StreamCase, _scenario, corrugation_cases, default_cases,
+                                             read_stream_cases, summarise)
 
 
 def test_default_cases_cover_the_window_for_each_defect():
@@ -56,3 +57,20 @@ def test_the_noise_level_reaches_the_simulated_stream():
     case = StreamCase('ca_mortar_disengagement', 1.3, 1.0)
     assert _scenario(case, 'CRH3', 300.0, 6)['noise'] == {'white_percent': 1.0}
     assert _scenario(case, 'CRH3', 300.0, 6, noise_percent=2.5)['noise'] == {'white_percent': 2.5}
+
+
+def test_corrugation_cases_cover_depth_wavelength_and_length_and_reach_the_scenario():
+    cases = corrugation_cases()
+    assert {c.wavelength_m for c in cases} == {0.12, 0.13, 0.14, 0.15} and {c.length_m for c in cases} == {6.0, 20.0}
+    assert {c.degree for c in cases} == {0.04, 0.07, 0.10} and len(cases) == 24
+    (defect,) = _scenario(cases[0], 'CRH2', 300.0, 6)['defects']
+    assert defect == {'type': 'rail_corrugation', 'start_m': 60.0, 'depth_mm': 0.04, 'wavelength_m': 0.12,
+                      'length_m': 6.0, 'rail': 'both'}
+
+
+def test_a_corrugation_depth_is_read_from_the_stream_with_its_stage_and_model():
+    (row,) = read_stream_cases([StreamCase('rail_corrugation', 0.08, 0.0, wavelength_m=0.13, length_m=20.0)],
+                               progress=False)
+    assert row['failure'] == '' and row['unit'] == 'mm' and row['stage'] == 'resnet'
+    assert row['model'].startswith('stage2_corrugation_CRH3')
+    assert abs(row['error']) <= 0.01 + 1e-9  # within one class of 0.01 mm

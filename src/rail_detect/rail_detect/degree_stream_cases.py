@@ -1,11 +1,14 @@
-"""Read fastener and CA degrees from simulated streams the way the detector node does (no rclpy).
+"""Read defect degrees from simulated streams the way the detector node does (no rclpy).
 
 Held-out tables read spans cut from the dataset factory's runs. This check goes through the node's
-own path instead: a short slab track (no sweep has it) is simulated with one support defect
-starting ``offset`` metres into a stage-1 support window, the stream and its healthy twin's
-reference go through :class:`~rail_detect.degree_attacher.DegreeAttacher`, and a stage-1 report
-starting at that window boundary asks for the degree, as the detector would send it. The true
-start is then anywhere in the window, which is what the shipped models are trained for.
+own path instead: a short slab track (no sweep has it) is simulated with one defect, the stream
+and its healthy twin's reference go through :class:`~rail_detect.degree_attacher.DegreeAttacher`,
+and a stage-1 report asks for the degree, as the detector would send it. A support defect
+(fasteners, CA void) starts ``offset`` metres into a stage-1 support window and the report starts
+at that window boundary, so the true start is anywhere in the window, which is what the shipped
+models are trained for. A corrugation report starts where the corrugation starts (stage 1
+locates it to the centimetre); its cases (:func:`corrugation_cases`, ``--defects
+rail_corrugation``) vary depth, wavelength and corrugated length.
 
 ``python -m rail_detect.degree_stream_cases --out DIR`` writes ``stream_cases.json`` and
 ``stream_cases.md``; ``--models DIR`` reads other models than the shipped ones; ``--speed-kmh`` and
@@ -20,7 +23,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-__all__ = ["StreamCase", "default_cases", "read_stream_cases", "summarise", "main"]
+__all__ = ["StreamCase", "corrugation_cases", "default_cases", "read_stream_cases", "summarise", "main"]
 
 #: Start of the stage-1 support window the defects start in, m (track mileage).
 WINDOW_START_M = 60.0
@@ -28,16 +31,20 @@ WINDOW_START_M = 60.0
 
 @dataclass(frozen=True)
 class StreamCase:
-    """One support defect on the stream.
+    """One defect on the stream.
 
-    ``degree``: loose fasteners (count) or CA void length (m); ``rail``: ``both``, ``left`` or
-    ``right`` (fasteners only); ``offset_m``: where the defect starts in the window, m.
+    ``degree``: loose fasteners (count), CA void length (m) or corrugation depth (mm); ``rail``:
+    ``both``, ``left`` or ``right`` (fasteners only); ``offset_m``: where the defect starts after
+    the report's start, m; ``wavelength_m`` and ``length_m``: the corrugation's wavelength and
+    corrugated length, m (corrugation only).
     """
 
     defect_type: str
     degree: float
     offset_m: float
     rail: str = "both"
+    wavelength_m: float = 0.0
+    length_m: float = 0.0
 
 
 def default_cases() -> list[StreamCase]:
@@ -50,6 +57,13 @@ def default_cases() -> list[StreamCase]:
     return cases
 
 
+def corrugation_cases() -> list[StreamCase]:
+    """Corrugations 0.04, 0.07 and 0.10 mm deep at the paper's four wavelengths (0.12-0.15 m),
+    6 m and 20 m long, on both rails; the report starts at the corrugation's start."""
+    return [StreamCase("rail_corrugation", depth, 0.0, wavelength_m=lam, length_m=length)
+            for depth in (0.04, 0.07, 0.10) for lam in (0.12, 0.13, 0.14, 0.15) for length in (6.0, 20.0)]
+
+
 def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int,
               noise_percent: float = 1.0) -> dict[str, Any]:
     defect: dict[str, Any] = {"type": case.defect_type, "start_m": WINDOW_START_M + case.offset_m}
@@ -57,9 +71,12 @@ def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int,
         defect.update(count=int(case.degree), rail=case.rail)
     elif case.defect_type == "ca_mortar_disengagement":
         defect.update(length_m=float(case.degree))
+    elif case.defect_type == "rail_corrugation":
+        defect.update(depth_mm=float(case.degree), wavelength_m=float(case.wavelength_m),
+                      length_m=float(case.length_m), rail="both")
     else:
-        raise ValueError(f"defect_type must be 'fastener_looseness' or 'ca_mortar_disengagement'; "
-                         f"got {case.defect_type!r}")
+        raise ValueError(f"defect_type must be 'fastener_looseness', 'ca_mortar_disengagement' or "
+                         f"'rail_corrugation'; got {case.defect_type!r}")
     return {"name": "stream_case", "vehicle": vehicle, "speed_kmh": speed_kmh, "sampling_hz": 10000,
             "seed": seed, "track": {"type": "crts2_slab", "length_m": 110, "start_mileage_m": 0,
                                     "irregularity": {"psd": "chinese_hsr", "seed": seed + 1}},
@@ -98,9 +115,9 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
         att = DegreeAttacher(estimator, reference, window_length_m=window_length_m)
         for b in stream_scenario(scen, 0.1):
             att.on_block(b.block)
+        end = WINDOW_START_M + (case.length_m if case.defect_type == "rail_corrugation" else 2 * window_length_m)
         report = Defect(defect_type=case.defect_type, severity_level=1, mileage_start_m=WINDOW_START_M,
-                        mileage_end_m=WINDOW_START_M + 2 * window_length_m, confidence=1.0, stage="svm",
-                        defect_id=f"case-{i}", vehicle_type=vehicle)
+                        mileage_end_m=end, confidence=1.0, stage="svm", defect_id=f"case-{i}", vehicle_type=vehicle)
         d = att.on_report(report)
         read = float(d.degree) if att.failures == 0 and math.isfinite(d.degree) else math.nan
         rows.append({**asdict(case), "speed_kmh": float(speed_kmh), "seed": int(seed),
@@ -111,7 +128,7 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
 
 
 def _step(defect_type: str) -> float:
-    """Spacing of the degree classes of a defect type (1 fastener, 0.325 m of void)."""
+    """Spacing of the degree classes of a defect type (1 fastener, 0.325 m of void, 0.01 mm of depth)."""
     from rail_detect.degree_classes import degree_classes
     from rail_detect.degree_estimator import DegreeEstimator
 
@@ -137,13 +154,15 @@ def _markdown(rows: Sequence[dict[str, Any]], vehicle: str, speeds_kmh: Sequence
               seeds: Sequence[int], noise_percent: float = 1.0) -> str:
     speeds = ", ".join(f"{v:g}" for v in speeds_kmh)
     lines = [f"# Degrees read from simulated streams ({vehicle}, {speeds} km/h, 110 m slab track)", "",
-             f"Each defect starts `offset` m into the stage-1 window that starts at {WINDOW_START_M:g} m; "
-             "the report gives the window start, as the detector does. Track seeds: "
+             f"Each defect starts `offset` m after the report's start, {WINDOW_START_M:g} m: a support "
+             "defect into the stage-1 window that starts there (the report gives the window start, as the "
+             "detector does), a corrugation (rail: wavelength x length) at it. Track seeds: "
              + ", ".join(str(s) for s in seeds) + f"; white noise {noise_percent:g} % of RMS.", "",
              "| defect | rail | true | offset (m) | speed (km/h) | seed | read | stage | model |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['defect_type']} | {r['rail']} | {r['degree']:g} | {r['offset_m']:g} | "
+        rail = (f"{r['rail']}, {r['wavelength_m']:g} m x {r['length_m']:g} m" if r.get("length_m") else r['rail'])
+        lines.append(f"| {r['defect_type']} | {rail} | {r['degree']:g} | {r['offset_m']:g} | "
                      f"{r['speed_kmh']:g} | {r['seed']} | {r['read']:.4g} | {r['stage']} | {r['model']} |")
     lines += ["", "| defect / rail | cases | exact | within one class | within two classes |",
               "|---|---|---|---|---|"]
@@ -163,10 +182,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="scenario seeds (the irregularity draws seed + 1); every case is read on each")
     p.add_argument("--noise-percent", type=float, default=1.0,
                    help="white measurement noise on the stream and its reference, %% of RMS")
-    p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement"),
-                   default=("fastener_looseness", "ca_mortar_disengagement"))
+    p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement", "rail_corrugation"),
+                   default=("fastener_looseness", "ca_mortar_disengagement"),
+                   help="defect types to read (default: the support defects; rail_corrugation: corrugation_cases)")
     a = p.parse_args(argv)
-    cases = [c for c in default_cases() if c.defect_type in a.defects]
+    cases = [c for c in default_cases() + corrugation_cases() if c.defect_type in a.defects]
     rows = [r for v in a.speed_kmh for seed in a.seed
             for r in read_stream_cases(cases, a.models, a.vehicle, v, seed, noise_percent=a.noise_percent)]
     out = Path(a.out)
