@@ -5,9 +5,9 @@ directory (default: the shipped models) on the defective runs of a :mod:`rail_si
 dataset that match the model: its defect type and the vehicle it was trained or adapted for.
 Each model's inputs are built as its metadata says (span configuration with the margins of its
 training inputs, and the corrugation gain it carries), so a model is read exactly as the detector
-node reads it. The question it
-answers is "how do these models do on runs they were not trained on": another sweep, other
-irregularity seeds, or defect cases outside the training sweep (one-rail fastener looseness).
+node reads it. The question it answers is "how do these models do on runs they were not trained
+on": another sweep, other irregularity seeds, or defect cases outside the training sweep (one-rail
+fastener looseness).
 
 :func:`write_degree_model_report` writes ``degree_models.md`` (accuracy, within one class,
 mean absolute and signed degree error per model) with a confusion-matrix PNG per model, and
@@ -99,7 +99,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         # the rate the model was trained at: a faster dataset is decimated, a slower one skipped;
         # the inputs are built with the margins of the model's training inputs (as the node builds
         # them: the resampling depends on the record length), or wider ones for a wider jitter
-        trained = DegreeSpanConfig(**meta.extra["span"])
+        trained = est.span_config(m)
         span = replace(trained, sampling_hz=float(meta.sampling_rate_hz),
                        start_jitter_m=max(float(start_jitter_m), trained.start_jitter_m))
         vehicle = meta.vehicle_type
