@@ -262,3 +262,57 @@ def test_a_model_trained_for_an_uncertain_start_reads_its_training_input_from_th
     ahead = next(k for k, b in enumerate(blocks) if b.mileage_m > lo + 0.1)
     with pytest.raises(ValueError, match="blocks cover"):
         est.input_of("ca_void", start, blocks[ahead:], _reference(twin, lo, hi - lo), reference_speed_mps=twin.speed_mps)
+
+
+def test_start_shift_averaging_reads_the_training_crops_at_the_shifted_starts(tiny_dataset, tmp_path):
+    """A model trained for an uncertain start averages its class probabilities over the crops a
+    training run would cut at the shifted starts; the shifts must lie within its margins."""
+    from dataclasses import replace
+
+    from rail_detect.degree_estimator import shift_samples
+    from rail_detect.degree_model_evaluation import shift_averaged_labels
+
+    span = replace(SPAN, span_before_m=1.5, start_jitter_m=0.5, measured_minus_reference=True,
+                   reference_rms_normalise=True)
+    d = build_degree_data(tiny_dataset, "ca_void", span, progress=False)
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    torch.manual_seed(3)
+    m2 = build_model("proposed", "ca_void", 4, st).eval()
+    save_torch_model(tmp_path / "stage2_ca_void_CRH3.pt", m2, stage2_metadata(m2, d, "CRH3", {}, st))
+    shifts = (-0.25, 0.0, 0.25)
+    est = DegreeEstimator.from_directory(tmp_path, start_shifts_m={"ca_void": shifts})
+    run, spec, twin = _ca_run(tiny_dataset)
+    start = spec.defect["start_m"]
+    lo, hi = est.span_of("ca_void", start, "CRH3")
+    blocks, ref = _blocks(run, 250, "CRH3"), _reference(twin, lo, hi - lo)
+    xs, _, _, _, used = est.inputs_of("ca_void", start, blocks, ref, reference_speed_mps=twin.speed_mps)
+    ks = shift_samples(shifts, span)
+    assert used == shifts and list(ks) == [-16, 0, 16] and xs.shape == (3, 4, 5, 512)
+    j = int(np.flatnonzero(d.run_id == spec.run_id)[0])
+    for x, k in zip(xs, ks):  # each crop is the training crop at that start, normalised by its own reference
+        crop = d.crops(np.full(len(d), d.margin + k)).X[j]
+        np.testing.assert_allclose(x, crop, rtol=0, atol=1e-5 * float(np.abs(crop).max()))
+    assert float(np.abs(xs[0] - xs[2]).max()) > 1e-2 * float(np.abs(xs[1]).max())  # other inputs indeed
+    with torch.no_grad():
+        p = torch.softmax(m2(torch.as_tensor(xs)), 1).mean(0).numpy()
+    e = est.estimate("ca_void", start, blocks, ref, reference_speed_mps=twin.speed_mps)
+    assert e.start_shifts_m == shifts and e.label == int(p.argmax())
+    assert e.confidence == pytest.approx(float(p.max()), rel=1e-4)
+    # the saved-model evaluation averages the same crops
+    offsets = np.full(len(d), d.margin)
+    assert shift_averaged_labels(m2, d, offsets, ks)[j] == e.label
+    # one read, as before, with [0]; the CA default is one read too
+    one = DegreeEstimator.from_directory(tmp_path, start_shifts_m=[0.0])
+    assert one.estimate("ca_void", start, blocks, ref, reference_speed_mps=twin.speed_mps).start_shifts_m == (0.0,)
+    assert DegreeEstimator.from_directory(tmp_path).shifts_of(one.models[0]) == (0.0,)
+    with pytest.raises(ValueError, match=r"start_shifts_m\['ca_void'\].*within \+-0.5 m"):
+        DegreeEstimator.from_directory(tmp_path, start_shifts_m=[-1.0, 0.0, 1.0]).estimate(
+            "ca_void", start, blocks, ref, reference_speed_mps=twin.speed_mps)
+    with pytest.raises(ValueError, match="unknown degree key 'fasteners'"):
+        DegreeEstimator.from_directory(tmp_path, start_shifts_m={"fasteners": [0.0]})
+
+
+def test_a_model_trained_on_exact_starts_reads_once_whatever_the_shifts(tiny_dataset, model_dir):
+    out, _, _, _ = model_dir
+    est = DegreeEstimator.from_directory(out, start_shifts_m=[-0.5, 0.0, 0.5])
+    assert {est.shifts_of(m) for m in est.models} == {(0.0,)}

@@ -98,3 +98,21 @@ def test_window_grid_other_than_the_models_is_refused(ros, model_dir):
     with pytest.raises(ModelFileError, match='window_length_m'):
         DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
                                           Parameter('window_length_m', value=4.0)])
+
+
+def test_degree_start_shifts_come_from_the_parameter_and_bad_ones_are_refused(ros, model_dir):
+    from rclpy.parameter import Parameter
+
+    from rail_detect.degree_estimator import DEFAULT_START_SHIFTS_M
+    from rail_detect.detector_node import DetectorNode
+
+    det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir))])
+    assert det.degrees.estimator.start_shifts_m == DEFAULT_START_SHIFTS_M
+    det.destroy_node()
+    det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
+                                            Parameter('degree_start_shifts_m', value='-0.25, 0, 0.25')])
+    assert set(det.degrees.estimator.start_shifts_m.values()) == {(-0.25, 0.0, 0.25)}
+    det.destroy_node()
+    with pytest.raises(ValueError, match="degree_start_shifts_m must be .* got '0.5 m'"):
+        DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
+                                          Parameter('degree_start_shifts_m', value='0.5 m')])

@@ -281,14 +281,21 @@ class DegreeData:
         stage-1 start off by up to that much gives it. ``within_m`` 0 gives :meth:`centred`."""
         if self.margin == 0:
             return self
+        return self.crops(self.start_offsets(seed, within_m))
+
+    def start_offsets(self, seed: int, within_m: float | None = None) -> np.ndarray:
+        """The crop starts :meth:`jittered` cuts at (int, shape (N,), samples into ``X``;
+        ``margin`` is the exact start)."""
         w = self.margin
         if within_m is not None:
             w = int(round(float(within_m) * self.config.samples / self.config.span_length_m))
             if not 0 <= w <= self.margin:
                 raise ValueError(f"within_m must be in [0, {self.config.start_jitter_m:g}] m (the margins); "
                                  f"got {within_m!r}")
+        if self.margin == 0:
+            return np.zeros(len(self), dtype=np.int64)
         rng = np.random.default_rng(seed)
-        return self.crops(self.margin + rng.integers(-w, w + 1, len(self)))
+        return self.margin + rng.integers(-w, w + 1, len(self))
 
     def subset(self, mask: np.ndarray) -> "DegreeData":
         """Samples selected by a boolean mask or an index array."""

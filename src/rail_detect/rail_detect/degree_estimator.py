@@ -13,7 +13,10 @@ After stage 1 reports a defect type over a span of track, :class:`DegreeEstimato
 3. builds the 5-channel input with the normal-condition reference of the same span
    (arrays, or a :class:`rail_features.reference.TrackReference`) and, for corrugation, the
    wavelength estimated from the measured vertical accelerations (or the one stage 1 gives);
-4. returns a :class:`DegreeEstimate`: degree, unit, confidence (softmax probability of the
+4. for a model trained for an uncertain start, reads the span from a few starts shifted by
+   tenths of a metre (``start_shifts_m``, default :data:`DEFAULT_START_SHIFTS_M`) and averages
+   the class probabilities;
+5. returns a :class:`DegreeEstimate`: degree, unit, confidence (softmax probability of the
    class), stage and model version.
 
 No rclpy here; the node passes blocks and gets a dataclass back.
@@ -24,7 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -35,7 +38,14 @@ from .degree_data import (DEFECT_OF_LABEL, DegreeSpanConfig, decimate_record, es
 from .degree_input import build_degree_input
 from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_model
 
-__all__ = ["DegreeEstimate", "DegreeModel", "DegreeEstimator", "concatenate_blocks", "default_model_dir"]
+__all__ = ["DEFAULT_START_SHIFTS_M", "DegreeEstimate", "DegreeModel", "DegreeEstimator", "concatenate_blocks",
+           "default_model_dir", "shift_samples"]
+
+#: Start shifts (m) whose readings are averaged, per degree key, for models trained for an
+#: uncertain start (README_degree, "Start-shift averaging": chosen on a development set and
+#: confirmed on another for the fastener models; for the CA-void models it did not help, so they
+#: read once). Every other model reads its span once.
+DEFAULT_START_SHIFTS_M: dict[str, tuple[float, ...]] = {"fastener_looseness": (-0.5, -0.25, 0.0, 0.25, 0.5)}
 
 
 def default_model_dir() -> Path:
@@ -68,6 +78,8 @@ class DegreeEstimate:
         True when no model for the running vehicle type exists and another's was used.
     span_start_m, span_length_m : float
         Track span the estimate is for, m.
+    start_shifts_m : tuple of float
+        Shifts of the span start (m) whose class probabilities were averaged; ``(0.0,)``: one read.
     """
 
     defect: str
@@ -82,6 +94,7 @@ class DegreeEstimate:
     vehicle_mismatch: bool
     span_start_m: float
     span_length_m: float
+    start_shifts_m: tuple[float, ...] = (0.0,)
 
 
 @dataclass
@@ -130,6 +143,11 @@ def concatenate_blocks(blocks: Sequence[Any]) -> tuple[np.ndarray, tuple[str, ..
     return data, tuple(b0.channels), fs, float(b0.mileage_m), speed, np.asarray(b0.wheelset_offsets_m, float)
 
 
+def shift_samples(shifts_m: Sequence[float], config: DegreeSpanConfig) -> np.ndarray:
+    """Start shifts (m) as whole samples of the span grid of ``config`` (int array)."""
+    return np.rint(np.asarray(shifts_m, dtype=float) * config.samples / config.span_length_m).astype(int)
+
+
 class DegreeEstimator:
     """Stage-2 / stage-3 model selection and inference for stage-1 spans.
 
@@ -144,10 +162,16 @@ class DegreeEstimator:
         Vehicle types whose stage-2 models may be used (the vehicles with labelled data); stage-2
         models of other vehicles are ignored, so those vehicles get their stage-3 model. Default:
         all. ``stage2_vehicles=["CRH3"]`` is the paper's case: labels for CRH3 only, CRH2 by MFMM.
+    start_shifts_m : mapping of degree key to sequence of float, or sequence of float, optional
+        Shifts of the span start (m) whose readings are averaged by a model trained for an
+        uncertain start (``start_jitter_m`` > 0; each shift at most that): per degree key, or one
+        sequence for every such model. Default :data:`DEFAULT_START_SHIFTS_M`; ``[0]`` reads once.
+        Models trained on exact starts always read once.
     """
 
     def __init__(self, model_paths: Iterable[str | Path], span_before_m: float | None = None,
-                 stage2_vehicles: Iterable[str] | None = None) -> None:
+                 stage2_vehicles: Iterable[str] | None = None,
+                 start_shifts_m: Mapping[str, Sequence[float]] | Sequence[float] | None = None) -> None:
         self.models: list[DegreeModel] = []
         for p in model_paths:
             model, meta = load_torch_model(p)
@@ -158,11 +182,39 @@ class DegreeEstimator:
             raise ValueError("model_paths must name at least one degree model file")
         self.span_before_m = None if span_before_m is None else float(span_before_m)
         self._gains: dict[Path, Any] = {}  # model path -> CorrugationGain, parsed on first use
+        self.start_shifts_m = self._shift_table(start_shifts_m)
         if stage2_vehicles is not None:
             allowed = {str(v) for v in stage2_vehicles}
             self.models = [m for m in self.models if m.stage != 2 or m.metadata.vehicle_type in allowed]
             if not self.models:
                 raise ValueError(f"no model left for stage2_vehicles {sorted(allowed)}")
+
+    @staticmethod
+    def _shift_table(shifts: Mapping[str, Sequence[float]] | Sequence[float] | None) -> dict[str, tuple[float, ...]]:
+        if shifts is None:
+            return {k: tuple(v) for k, v in DEFAULT_START_SHIFTS_M.items()}
+        keys = sorted(set(DEFECT_OF_LABEL.values()))
+        table = dict(shifts) if isinstance(shifts, Mapping) else {k: shifts for k in keys}
+        out: dict[str, tuple[float, ...]] = {}
+        for key, values in table.items():
+            if key not in keys:
+                raise ValueError(f"start_shifts_m: unknown degree key {key!r}; allowed {keys}")
+            vals = tuple(float(v) for v in values)
+            if not vals or not all(math.isfinite(v) for v in vals):
+                raise ValueError(f"start_shifts_m[{key!r}] must be one or more finite shifts in m; got {values!r}")
+            out[key] = vals
+        return out
+
+    def shifts_of(self, m: DegreeModel) -> tuple[float, ...]:
+        """Start shifts (m) whose readings model ``m`` averages: ``(0.0,)`` for a model trained on
+        exact starts or a degree key without shifts. ValueError if a shift exceeds the model's
+        ``start_jitter_m`` (its inputs have no margin for it)."""
+        cfg = self.span_config(m)
+        shifts = self.start_shifts_m.get(m.defect, (0.0,)) if cfg.margin_samples else (0.0,)
+        if max(abs(s) for s in shifts) > cfg.start_jitter_m + 1e-9:
+            raise ValueError(f"start_shifts_m[{m.defect!r}] = {list(shifts)} m: every shift must be within "
+                             f"+-{cfg.start_jitter_m:g} m, the start uncertainty {m.path.name} was trained for")
+        return shifts
 
     @classmethod
     def from_directory(cls, directory: str | Path | None = None, **kwargs: Any) -> "DegreeEstimator":
@@ -253,11 +305,12 @@ class DegreeEstimator:
             Blocks that do not cover the span, a reference of the wrong shape, or a rate the
             model cannot be fed.
         """
-        x, chosen, stage, mismatch = self.input_of(defect, defect_start_m, blocks, reference, reference_speed_mps,
-                                                   vehicle_type, wavelength_m, corrugation_length_m)
+        xs, chosen, stage, mismatch, shifts = self.inputs_of(defect, defect_start_m, blocks, reference,
+                                                             reference_speed_mps, vehicle_type, wavelength_m,
+                                                             corrugation_length_m)
         meta = chosen.metadata
         with torch.no_grad():
-            prob = torch.softmax(chosen.model(torch.as_tensor(x[None])), dim=1)[0].numpy()
+            prob = torch.softmax(chosen.model(torch.as_tensor(xs)), dim=1).mean(dim=0).numpy()
         label = int(prob.argmax())
         classes = DegreeClasses.from_dict(meta.class_definitions)
         cfg = self.span_config(chosen)
@@ -265,14 +318,14 @@ class DegreeEstimator:
                               quantity=classes.quantity, label=label, confidence=float(prob[label]),
                               stage=stage, model_version=chosen.version, model_vehicle_type=meta.vehicle_type,
                               vehicle_mismatch=mismatch, span_start_m=float(defect_start_m) - cfg.span_before_m,
-                              span_length_m=float(cfg.span_length_m))
+                              span_length_m=float(cfg.span_length_m), start_shifts_m=shifts)
 
     def input_of(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
                  reference_speed_mps: float | None = None, vehicle_type: str | None = None,
                  wavelength_m: float | Sequence[float] | None = None,
                  corrugation_length_m: float | None = None) -> tuple[np.ndarray, DegreeModel, str, bool]:
-        """The input the chosen model reads: ``(x, model, stage name, vehicle_mismatch)``, ``x`` of
-        shape ``(n_wheelsets, 5, L)`` float32 (parameters as :meth:`estimate`).
+        """The input the chosen model reads from the start it is given: ``(x, model, stage name,
+        vehicle_mismatch)``, ``x`` of shape ``(n_wheelsets, 5, L)`` float32 (parameters as :meth:`estimate`).
 
         The input is built exactly as the model's training inputs were. A model trained for an
         uncertain start (``start_jitter_m`` > 0) learnt from inputs built over its span plus
@@ -282,11 +335,47 @@ class DegreeEstimator:
         with the same margins and cut at its centre here too (the buffer must hold the margins,
         :meth:`span_of`).
         """
+        x, chosen, stage, mismatch, cfg = self._built_input(defect, defect_start_m, blocks, reference,
+                                                            reference_speed_mps, vehicle_type, wavelength_m,
+                                                            corrugation_length_m)
+        return self._cut(x, cfg, [0])[0], chosen, stage, mismatch
+
+    def inputs_of(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
+                  reference_speed_mps: float | None = None, vehicle_type: str | None = None,
+                  wavelength_m: float | Sequence[float] | None = None, corrugation_length_m: float | None = None
+                  ) -> tuple[np.ndarray, DegreeModel, str, bool, tuple[float, ...]]:
+        """The inputs whose readings :meth:`estimate` averages: ``(xs, model, stage name,
+        vehicle_mismatch, shifts)``, ``xs`` of shape ``(len(shifts), n_wheelsets, 5, L)``, one
+        input per start shift (m, :meth:`shifts_of`), each cut from the one build of :meth:`input_of`
+        (the shifts lie within its margins) and normalised as a training crop is."""
+        x, chosen, stage, mismatch, cfg = self._built_input(defect, defect_start_m, blocks, reference,
+                                                            reference_speed_mps, vehicle_type, wavelength_m,
+                                                            corrugation_length_m)
+        shifts = self.shifts_of(chosen)
+        return self._cut(x, cfg, shift_samples(shifts, cfg)), chosen, stage, mismatch, shifts
+
+    @staticmethod
+    def _cut(x: np.ndarray, cfg: DegreeSpanConfig, shifts: Any) -> np.ndarray:
+        """Crops ``(len(shifts), nw, 5, samples)`` of an input built with ``cfg``'s margins, each
+        starting ``shifts`` samples after the centred one (as ``DegreeData.crops``)."""
+        margin, n = cfg.margin_samples, int(cfg.samples)
+        if not margin:
+            return np.ascontiguousarray(x[None], dtype=np.float32)
+        xs = np.stack([x[..., margin + k:margin + k + n] for k in np.asarray(shifts, dtype=int)])
+        xs = np.ascontiguousarray(xs, dtype=np.float32)
+        if cfg.reference_rms_normalise:
+            normalise_reference_rms(xs)  # as DegreeData.crops: each cut by its own reference RMS
+        return xs
+
+    def _built_input(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
+                     reference_speed_mps: float | None, vehicle_type: str | None,
+                     wavelength_m: float | Sequence[float] | None, corrugation_length_m: float | None
+                     ) -> tuple[np.ndarray, DegreeModel, str, bool, DegreeSpanConfig]:
+        """The chosen model's input over its span and margins, transformed as in training."""
         vt = vehicle_type if vehicle_type is not None else str(getattr(blocks[0], "vehicle_type", ""))
         chosen, stage, mismatch = self.select(defect, vt)
         meta = chosen.metadata
         cfg = self.span_config(chosen)
-        margin = cfg.margin_samples
         build = cfg.with_margin()
         span_len = float(build.span_length_m)
         start = float(defect_start_m) - build.span_before_m
@@ -323,11 +412,7 @@ class DegreeEstimator:
         gain = self.gain_of(chosen) if cfg.gain_normalise else None
         x = transform_input(x, build, gain=gain, speed_mps=speed,
                             wavelength_m=None if lam is None else np.broadcast_to(np.asarray(lam, float), (nw_model,)))
-        if margin:
-            x = np.ascontiguousarray(x[..., margin:margin + int(cfg.samples)], dtype=np.float32)
-            if cfg.reference_rms_normalise:
-                normalise_reference_rms(x)  # as DegreeData.crops: each cut by its own reference RMS
-        return x, chosen, stage, mismatch
+        return x, chosen, stage, mismatch, cfg
 
     def corrugation_gains(self) -> dict[str, Any]:
         """Vehicle type -> CorrugationGain carried by the corrugation models (stage 2 first, then

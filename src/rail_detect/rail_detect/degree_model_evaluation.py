@@ -5,7 +5,8 @@ directory (default: the shipped models) on the defective runs of a :mod:`rail_si
 dataset that match the model: its defect type and the vehicle it was trained or adapted for.
 Each model's inputs are built as its metadata says (span configuration with the margins of its
 training inputs, and the corrugation gain it carries), so a model is read exactly as the detector
-node reads it. The question it answers is "how do these models do on runs they were not trained
+node reads it; a model trained for an uncertain start averages the readings at the start shifts
+the node averages (``DegreeEstimator.shifts_of``). The question it answers is "how do these models do on runs they were not trained
 on": another sweep, other irregularity seeds, or defect cases outside the training sweep (one-rail
 fastener looseness).
 
@@ -22,27 +23,43 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+import torch
 
 from .degree_classes import degree_classes
-from .degree_data import DegreeSpanConfig, build_degree_data, dataset_dirs, runs_of
-from .degree_estimator import DegreeEstimator
-from .degree_pipeline import evaluate_degree
+from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, runs_of
+from .degree_estimator import DegreeEstimator, shift_samples
+from .degree_pipeline import classification_metrics
 from .degree_report import DEFECT_TITLES, confusion_errors, plot_confusion
 
-__all__ = ["evaluate_degree_models", "write_degree_model_report"]
+__all__ = ["evaluate_degree_models", "shift_averaged_labels", "write_degree_model_report"]
 
 
-def _summary(model: Any, data: Any) -> dict[str, Any]:
-    met = evaluate_degree(model, data)
-    within, mae, bias = confusion_errors(met["confusion"], data.defect)
+def _summary(y: np.ndarray, pred: np.ndarray, defect: str) -> dict[str, Any]:
+    met = classification_metrics(y, pred, degree_classes(defect).num_classes)
+    within, mae, bias = confusion_errors(met["confusion"], defect)
     return {**met, "within_one_class": within, "mean_abs_error": mae, "mean_signed_error": bias}
+
+
+def shift_averaged_labels(model: torch.nn.Module, data: DegreeData, offsets: np.ndarray, shifts: np.ndarray,
+                          batch_size: int = 128) -> np.ndarray:
+    """Labels ``(N,)`` from the class probabilities averaged over crops of ``data`` at
+    ``offsets + k`` for each ``k`` of ``shifts`` (samples; clipped to the built margins, so a crop
+    near the edge of a wide start draw is read more than once)."""
+    prob = 0.0
+    hi = 2 * data.margin
+    for k in np.asarray(shifts, dtype=int):
+        x = data.crops(np.clip(offsets + k, 0, hi)).X
+        with torch.no_grad():
+            prob = prob + torch.cat([torch.softmax(model(torch.as_tensor(x[i:i + batch_size])), 1)
+                                     for i in range(0, len(x), batch_size)]).numpy()
+    return np.asarray(prob).argmax(1) if len(data) else np.zeros(0, dtype=int)
 
 
 def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model_dir: str | Path | None = None,
                            speeds_kmh: Iterable[float] | None = None, workers: int = 1,
                            progress: bool = True, group_by: str | None = None,
                            defects: Iterable[str] | None = None, start_jitter_m: float = 0.0,
-                           seed: int = 0) -> dict[str, Any]:
+                           seed: int = 0, start_shifts_m: Sequence[float] | None = None) -> dict[str, Any]:
     """Every degree model of ``model_dir`` on the matching runs of ``dataset_dir``.
 
     Parameters
@@ -67,6 +84,10 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         the accuracy survives a misplaced start. 0: the exact start. The inputs are built with
         the margins the model's training inputs had (its span's ``start_jitter_m``), as the
         node builds them, and cut from those.
+    start_shifts_m : sequence of float, optional
+        Start shifts (m) whose readings a model trained for an uncertain start averages, for every
+        such model (``[0]``: one read); default the node's (``DEFAULT_START_SHIFTS_M``). From a
+        drawn start near the edge of the margins a shifted crop is clipped to them.
 
     Returns
     -------
@@ -85,7 +106,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     wanted = None if defects is None else set(defects)
     if wanted is not None and not wanted <= set(DEFECT_TITLES):
         raise ValueError(f"defects: unknown {sorted(wanted - set(DEFECT_TITLES))}; allowed {sorted(DEFECT_TITLES)}")
-    est = DegreeEstimator.from_directory(model_dir)
+    est = DegreeEstimator.from_directory(model_dir, start_shifts_m=start_shifts_m)
     chosen = [m for m in est.models if wanted is None or m.defect in wanted]
     if not chosen:
         raise ValueError(f"defects: {model_dir or 'the shipped models'} has no degree model of "
@@ -115,14 +136,18 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         if isinstance(data, str):
             skipped[m.path.name] = data
             continue
-        data = data.jittered(seed, within_m=float(start_jitter_m))
-        row = {**_summary(m.model, data), "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
+        shifts = est.shifts_of(m)
+        pred = shift_averaged_labels(m.model.eval(), data, data.start_offsets(seed, within_m=float(start_jitter_m)),
+                                     shift_samples(shifts, trained))
+        row = {**_summary(data.y, pred, m.defect), "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
                "source_vehicle": meta.extra.get("source_vehicle_type"), "unit": degree_classes(m.defect).unit,
-               "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist()))}
+               "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist())),
+               "start_shifts_m": list(shifts)}
         if group_by:
             values = np.array([str((spec.defect or {}).get(group_by, "-"))
                                for _, spec in runs_of(dataset_dir, data.run_id)])
-            row["groups"] = {v: _summary(m.model, data.subset(values == v)) for v in sorted(set(values))}
+            row["groups"] = {v: _summary(data.y[values == v], pred[values == v], m.defect)
+                             for v in sorted(set(values))}
         models[m.path.name] = row
     if not models:
         raise ValueError(f"no degree model of {model_dir or 'the shipped models'} matches a run of {dataset_dir}: "
@@ -143,7 +168,9 @@ def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -
              + (f"at {speeds} km/h" if speeds else "(all speeds)")
              + ", each model on the runs of its defect type and vehicle, inputs built as its metadata says"
              + (f", the span start drawn within +-{results['start_jitter_m']:g} m of the exact one"
-                if results.get("start_jitter_m") else "") + ".", "",
+                if results.get("start_jitter_m") else "") + "."
+             + "".join(f" `{name}` averages its readings at start shifts {r['start_shifts_m']} m."
+                       for name, r in results["models"].items() if len(r.get("start_shifts_m", [0])) > 1), "",
              "| Model | Defect | Stage | Vehicle | n | accuracy | within 1 class | mean abs. error | mean signed error |",
              "|---|---|---|---|---|---|---|---|---|"]
     images = []

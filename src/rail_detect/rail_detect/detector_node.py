@@ -27,6 +27,10 @@ degree_buffer_m : float
 degree_stage2_vehicles : str
     Comma-separated vehicle types whose stage-2 (labelled) models are used; other vehicle
     types get their stage-3 (MFMM-adapted) model. '' = every shipped stage-2 model.
+degree_start_shifts_m : str
+    Comma-separated start shifts (m) whose readings a degree model trained for an uncertain start
+    averages, e.g. '-0.5,-0.25,0,0.25,0.5'; '0' = one read; '' = the defaults per defect type
+    (``rail_detect.degree_estimator.DEFAULT_START_SHIFTS_M``).
 input_queue_depth : int
     History depth of the input subscriptions (default 200, ``rail_msgs_py.qos.DATA_DEPTH``):
     records that arrive while the node is busy wait there, and beyond it the oldest are lost.
@@ -80,6 +84,7 @@ class DetectorNode(Node):
         self.declare_parameter('reference_bag', '')
         self.declare_parameter('degree_buffer_m', 1500.0)
         self.declare_parameter('degree_stage2_vehicles', '')
+        self.declare_parameter('degree_start_shifts_m', '')
         self.declare_parameter('input_queue_depth', qos.DATA_DEPTH)
         from rail_detect.detector import DetectorConfig, StreamingDetector
         from rail_detect.stage1_model import Stage1Models, default_model_dir
@@ -137,8 +142,14 @@ class DetectorNode(Node):
         vehicles = [v.strip() for v in
                     str(self.get_parameter('degree_stage2_vehicles').value).split(',')
                     if v.strip()]
+        shifts_text = str(self.get_parameter('degree_start_shifts_m').value).strip()
+        try:
+            shifts = [float(v) for v in shifts_text.split(',')] if shifts_text else None
+        except ValueError:
+            raise ValueError("degree_start_shifts_m must be '' or comma-separated shifts in m "
+                             f"(e.g. '-0.5,0,0.5'); got {shifts_text!r}") from None
         estimator = DegreeEstimator.from_directory(  # refused at start if bad
-            path or None, stage2_vehicles=vehicles or None)
+            path or None, stage2_vehicles=vehicles or None, start_shifts_m=shifts)
         reference = None
         if bag:
             from rail_features.reference import reference_from_bag

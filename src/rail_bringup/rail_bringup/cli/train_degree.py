@@ -335,6 +335,9 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--degree-start-jitter", type=float, default=0.0, metavar="M",
                    help="with --degree-models: read each run with its span start drawn within +-M m of the exact "
                         "one, as a stage-1 span start gives it (default 0: exact)")
+    p.add_argument("--degree-start-shifts", type=float, nargs="+", default=None, metavar="M",
+                   help="with --degree-models: start shifts (m) whose readings a model trained for an uncertain start "
+                        "averages (default: the detector node's, DEFAULT_START_SHIFTS_M; 0 = one read)")
 
 
 def _init_dir(name: str | None) -> Path | None:
@@ -406,7 +409,8 @@ def _evaluate_saved_models(args: argparse.Namespace, out: Path) -> int | str:
                                      progress=not getattr(args, "no_progress", False),
                                      group_by=getattr(args, "degree_group_by", None),
                                      defects=args.degree_defects,
-                                     start_jitter_m=getattr(args, "degree_start_jitter", 0.0))
+                                     start_jitter_m=getattr(args, "degree_start_jitter", 0.0),
+                                     start_shifts_m=getattr(args, "degree_start_shifts", None))
     except (ValueError, FileNotFoundError, ModelFileError) as exc:
         return f"railmon evaluate: {exc}"
     md = write_degree_model_report(res, out)
