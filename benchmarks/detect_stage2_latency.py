@@ -15,7 +15,8 @@ Prints the median and 90th percentile in ms, the ratio to the proposed network a
 ``--shipped`` also times ``DegreeEstimator.estimate`` end to end with the shipped models (cutting
 the span from 0.1 s AccelerationBlocks of a simulated 10 kHz CRH3 run, wavelength estimate and
 gain normalisation of the corrugation model included), one defect type per row, with the
-number of networks in the model (a seed ensemble runs each member).
+number of networks in the model (a seed ensemble runs each member) and of the start-shifted
+reads it averages (``DEFAULT_START_SHIFTS_M``), beside one read of the same model in the same run.
 
 Run: ``.venv/bin/python benchmarks/detect_stage2_latency.py [--length 2048] [--repeats 50]``
 """
@@ -111,6 +112,7 @@ def _shipped(repeats: int) -> None:
              "healthy_twins": True,
              "defects": {"rail_corrugation": {"depth_mm": [0.08], "wavelength_m": [0.13], "length_m": 6}}}
     est = DegreeEstimator.from_directory()
+    once = DegreeEstimator.from_directory(start_shifts_m=[0.0])
     with tempfile.TemporaryDirectory() as tmp:
         generate(SweepConfig.from_mapping(sweep), tmp, workers=1, progress=False, shard_size=4)
         with Dataset(tmp) as ds:
@@ -133,8 +135,14 @@ def _shipped(repeats: int) -> None:
         med, p90 = _time(lambda: est.estimate(defect, start, blocks, ref, reference_speed_mps=twin.speed_mps),
                          max(5, repeats // 5))
         k = len(ensemble_members(m.model))
-        print(f"  {defect:20s} {m.path.name:32s} {k} network{'s' if k > 1 else ' '} median {med:7.2f} ms, "
-              f"p90 {p90:7.2f} ms, /goal {med / GOAL_MS:5.2f}")
+        reads = len(est.shifts_of(m))
+        line = (f"  {defect:20s} {m.path.name:32s} {k} network{'s' if k > 1 else ' '} x {reads} read"
+                f"{'s' if reads > 1 else ' '} median {med:7.2f} ms, p90 {p90:7.2f} ms, /goal {med / GOAL_MS:5.2f}")
+        if reads > 1:
+            med1, _ = _time(lambda: once.estimate(defect, start, blocks, ref, reference_speed_mps=twin.speed_mps),
+                            max(5, repeats // 5))
+            line += f"; one read {med1:7.2f} ms (x{med / med1:.2f})"
+        print(line)
 
 
 if __name__ == "__main__":

@@ -54,7 +54,7 @@ def test_the_degree_comes_once_the_span_is_covered_for_every_wheelset(stream, ve
     d = updated[0]
     assert d.defect_id == 'ca-1' and d.degree_unit == 'm' and d.stage == stage
     assert 0.325 <= d.degree <= 6.5 and d.model_version
-    assert 0 < d.evidence['degree_confidence'] <= 1
+    assert 0 < d.evidence['degree_confidence'] <= 1 and d.evidence['degree_reads'] == 1  # CA: one read
     again = att.on_report(_report(vehicle_type))       # a later update keeps the degree
     assert again.degree == d.degree and again.stage == stage
 
@@ -133,5 +133,7 @@ def test_a_support_defect_is_read_from_the_middle_of_its_first_window(defect, tr
     d = att.on_report(report)
     assert att.failures == 0, att.last_error
     assert d.degree == pytest.approx(degree, abs=tolerance)
+    # the fastener models average five reads from starts within 0.5 m of the one given
+    assert d.evidence['degree_reads'] == (5 if defect['type'] == 'fastener_looseness' else 1)
     with pytest.raises(ValueError, match="window_length_m"):
         DegreeAttacher(DegreeEstimator.from_directory(None), ref, window_length_m=0.0)

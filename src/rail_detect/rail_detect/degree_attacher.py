@@ -8,7 +8,8 @@ wheelset passes it about 20 m after the leading one), runs
 span, and returns the report updated (same ``defect_id``) with the degree, its unit, the stage
 that produced it (``resnet``, or ``transfer`` when the vehicle type differs from the stage-2
 model's) and the model version. The stage-1 type confidence stays in ``confidence``; the degree
-model's class probability goes into the evidence as ``degree_confidence``.
+model's class probability goes into the evidence as ``degree_confidence``, and the number of
+start-shifted reads it averaged as ``degree_reads`` (``DegreeEstimator`` start-shift averaging).
 
 Where the defect starts
 -----------------------
@@ -145,6 +146,7 @@ class DegreeAttacher:
     @staticmethod
     def _with_degree(report: Defect, est: Any) -> Defect:
         unit = {'mm': 'mm', 'count': 'count', 'm': 'm'}.get(est.unit, '')
-        evidence = {**report.evidence, 'degree_confidence': float(est.confidence)}
+        evidence = {**report.evidence, 'degree_confidence': float(est.confidence),
+                    'degree_reads': float(len(est.start_shifts_m))}
         return replace(report, degree=float(est.degree), degree_unit=unit, stage=est.stage,
                        model_version=est.model_version, evidence=evidence)

@@ -86,11 +86,13 @@ def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int,
 def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None = None,
                       vehicle: str = "CRH3", speed_kmh: float = 300.0, seed: int = 6,
                       window_length_m: float = 5.0, progress: bool = True,
-                      noise_percent: float = 1.0) -> list[dict[str, Any]]:
+                      noise_percent: float = 1.0, start_shifts_m: Sequence[float] | None = None
+                      ) -> list[dict[str, Any]]:
     """Simulate each case and read its degree through the node's path.
 
     ``noise_percent``: white measurement noise, % of RMS, on the stream and on the healthy
-    twin that gives the reference (each with its own noise seed).
+    twin that gives the reference (each with its own noise seed). ``start_shifts_m``: as
+    ``DegreeEstimator`` (default the node's start-shift averaging).
     Returns one row per case: the case, the degree read, the stage and model, and the error.
     All cases share one track, irregularity and reference (the healthy twin of the first).
     """
@@ -106,7 +108,7 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
     cases = list(cases)
     if not cases:
         raise ValueError("cases: at least one StreamCase is needed")
-    estimator = DegreeEstimator.from_directory(models_dir)
+    estimator = DegreeEstimator.from_directory(models_dir, start_shifts_m=start_shifts_m)
     twin = healthy_twin(parse_scenario(_scenario(cases[0], vehicle, speed_kmh, seed, noise_percent)))
     reference = TrackReference.from_blocks(b.block for b in stream_scenario(twin, 0.1))
     rows = []
@@ -182,13 +184,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="scenario seeds (the irregularity draws seed + 1); every case is read on each")
     p.add_argument("--noise-percent", type=float, default=1.0,
                    help="white measurement noise on the stream and its reference, %% of RMS")
+    p.add_argument("--start-shifts", type=float, nargs="+", default=None, metavar="M",
+                   help="start shifts (m) averaged by models trained for an uncertain start (default: the node's; 0 = one read)")
     p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement", "rail_corrugation"),
                    default=("fastener_looseness", "ca_mortar_disengagement"),
                    help="defect types to read (default: the support defects; rail_corrugation: corrugation_cases)")
     a = p.parse_args(argv)
     cases = [c for c in default_cases() + corrugation_cases() if c.defect_type in a.defects]
     rows = [r for v in a.speed_kmh for seed in a.seed
-            for r in read_stream_cases(cases, a.models, a.vehicle, v, seed, noise_percent=a.noise_percent)]
+            for r in read_stream_cases(cases, a.models, a.vehicle, v, seed, noise_percent=a.noise_percent,
+                                       start_shifts_m=a.start_shifts)]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "stream_cases.json").write_text(json.dumps({"vehicle": a.vehicle, "speed_kmh": a.speed_kmh,
