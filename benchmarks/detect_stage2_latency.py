@@ -16,7 +16,9 @@ Prints the median and 90th percentile in ms, the ratio to the proposed network a
 the span from 0.1 s AccelerationBlocks of a simulated 10 kHz CRH3 run, wavelength estimate and
 gain normalisation of the corrugation model included), one defect type per row, with the
 number of networks in the model (a seed ensemble runs each member) and of the start-shifted
-reads it averages (``DEFAULT_START_SHIFTS_M``), beside one read of the same model in the same run.
+reads it averages (``DEFAULT_START_SHIFTS_M``), beside one read of the same model in the same run;
+then the forward pass alone of the node's inference copy (``rail_detect.inference``: BatchNorm
+folded, native convolutions) against the network as trained, on the same inputs.
 
 Run: ``.venv/bin/python benchmarks/detect_stage2_latency.py [--length 2048] [--repeats 50]``
 """
@@ -143,6 +145,16 @@ def _shipped(repeats: int) -> None:
                             max(5, repeats // 5))
             line += f"; one read {med1:7.2f} ms (x{med / med1:.2f})"
         print(line)
+        x = torch.randn(reads, *m.metadata.input_shape)
+
+        def eager() -> None:
+            with torch.inference_mode():
+                m.model.eval()(x)
+
+        med_e, _ = _time(eager, repeats)
+        med_i, _ = _time(lambda: m.inference(x), repeats)
+        print(f"  {'':20s} forward of {reads} input{'s' if reads > 1 else ' '}: as trained {med_e:7.2f} ms, "
+              f"inference copy {med_i:7.2f} ms (x{med_i / med_e:.2f})")
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ No rclpy here; the node passes blocks and gets a dataclass back.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -105,6 +105,17 @@ class DegreeModel:
     metadata: ModelMetadata
     path: Path
     file_sha256: str = ""
+    _inference: Any = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def inference(self) -> Any:
+        """The network for the node's forward passes (:class:`~rail_detect.inference.InferenceModel`:
+        BatchNorm folded, native convolutions; the same outputs to float rounding), built on first use."""
+        if self._inference is None:
+            from .inference import InferenceModel
+
+            self._inference = InferenceModel(self.model)
+        return self._inference
 
     @property
     def stage(self) -> int:
@@ -309,8 +320,7 @@ class DegreeEstimator:
                                                              reference_speed_mps, vehicle_type, wavelength_m,
                                                              corrugation_length_m)
         meta = chosen.metadata
-        with torch.no_grad():
-            prob = torch.softmax(chosen.model(torch.as_tensor(xs)), dim=1).mean(dim=0).numpy()
+        prob = torch.softmax(chosen.inference(torch.as_tensor(xs)), dim=1).mean(dim=0).numpy()
         label = int(prob.argmax())
         classes = DegreeClasses.from_dict(meta.class_definitions)
         cfg = self.span_config(chosen)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -40,11 +40,12 @@ def _summary(y: np.ndarray, pred: np.ndarray, defect: str) -> dict[str, Any]:
     return {**met, "within_one_class": within, "mean_abs_error": mae, "mean_signed_error": bias}
 
 
-def shift_averaged_labels(model: torch.nn.Module, data: DegreeData, offsets: np.ndarray, shifts: np.ndarray,
-                          batch_size: int = 128) -> np.ndarray:
+def shift_averaged_labels(model: Callable[[torch.Tensor], torch.Tensor], data: DegreeData, offsets: np.ndarray,
+                          shifts: np.ndarray, batch_size: int = 128) -> np.ndarray:
     """Labels ``(N,)`` from the class probabilities averaged over crops of ``data`` at
     ``offsets + k`` for each ``k`` of ``shifts`` (samples; clipped to the built margins, so a crop
-    near the edge of a wide start draw is read more than once)."""
+    near the edge of a wide start draw is read more than once). ``model``: a network in eval
+    mode or the node's :class:`~rail_detect.inference.InferenceModel`."""
     prob = 0.0
     hi = 2 * data.margin
     for k in np.asarray(shifts, dtype=int):
@@ -137,7 +138,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
             skipped[m.path.name] = data
             continue
         shifts = est.shifts_of(m)
-        pred = shift_averaged_labels(m.model.eval(), data, data.start_offsets(seed, within_m=float(start_jitter_m)),
+        pred = shift_averaged_labels(m.inference, data, data.start_offsets(seed, within_m=float(start_jitter_m)),
                                      shift_samples(shifts, trained))
         row = {**_summary(data.y, pred, m.defect), "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
                "source_vehicle": meta.extra.get("source_vehicle_type"), "unit": degree_classes(m.defect).unit,
