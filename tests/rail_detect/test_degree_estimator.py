@@ -222,18 +222,27 @@ def test_a_gain_normalised_corrugation_model_carries_its_gain_and_streams_its_tr
             reference_speed_mps=twin.speed_mps)
 
 
+def _jitter_model(dataset, out_dir, seed: int):
+    """(data, model) of a CA model trained-shaped for a start uncertain by 0.5 m, saved in ``out_dir``."""
+    from dataclasses import replace
+
+    span = replace(SPAN, span_before_m=1.5, start_jitter_m=0.5, measured_minus_reference=True,
+                   reference_rms_normalise=True)
+    d = build_degree_data(dataset, "ca_void", span, progress=False)
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    torch.manual_seed(seed)
+    m2 = build_model("proposed", "ca_void", 4, st).eval()
+    save_torch_model(out_dir / "stage2_ca_void_CRH3.pt", m2, stage2_metadata(m2, d, "CRH3", {}, st))
+    return d, m2
+
+
 def test_a_model_trained_for_an_uncertain_start_reads_its_training_input_from_the_stream(tiny_dataset, tmp_path):
     """Trained with ``start_jitter_m`` > 0, a model learnt from spans cut out of inputs built with
     margins; the stream path builds the same margins and cuts the same span from them."""
     from dataclasses import replace
 
-    span = replace(SPAN, span_before_m=1.5, start_jitter_m=0.5, measured_minus_reference=True,
-                   reference_rms_normalise=True)
-    d = build_degree_data(tiny_dataset, "ca_void", span, progress=False)
-    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
-    torch.manual_seed(0)
-    m2 = build_model("proposed", "ca_void", 4, st).eval()
-    save_torch_model(tmp_path / "stage2_ca_void_CRH3.pt", m2, stage2_metadata(m2, d, "CRH3", {}, st))
+    d, m2 = _jitter_model(tiny_dataset, tmp_path, 0)
+    span = d.config
     est = DegreeEstimator.from_directory(tmp_path)
     run, spec, twin = _ca_run(tiny_dataset)
     start = spec.defect["start_m"]
@@ -267,18 +276,11 @@ def test_a_model_trained_for_an_uncertain_start_reads_its_training_input_from_th
 def test_start_shift_averaging_reads_the_training_crops_at_the_shifted_starts(tiny_dataset, tmp_path):
     """A model trained for an uncertain start averages its class probabilities over the crops a
     training run would cut at the shifted starts; the shifts must lie within its margins."""
-    from dataclasses import replace
-
     from rail_detect.degree_estimator import shift_samples
     from rail_detect.degree_model_evaluation import shift_averaged_labels
 
-    span = replace(SPAN, span_before_m=1.5, start_jitter_m=0.5, measured_minus_reference=True,
-                   reference_rms_normalise=True)
-    d = build_degree_data(tiny_dataset, "ca_void", span, progress=False)
-    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
-    torch.manual_seed(3)
-    m2 = build_model("proposed", "ca_void", 4, st).eval()
-    save_torch_model(tmp_path / "stage2_ca_void_CRH3.pt", m2, stage2_metadata(m2, d, "CRH3", {}, st))
+    d, m2 = _jitter_model(tiny_dataset, tmp_path, 3)
+    span = d.config
     shifts = (-0.25, 0.0, 0.25)
     est = DegreeEstimator.from_directory(tmp_path, start_shifts_m={"ca_void": shifts})
     run, spec, twin = _ca_run(tiny_dataset)
