@@ -5,10 +5,10 @@ directory (default: the shipped models) on the defective runs of a :mod:`rail_si
 dataset that match the model: its defect type and the vehicle it was trained or adapted for.
 Each model's inputs are built as its metadata says (span configuration with the margins of its
 training inputs, and the corrugation gain it carries), so a model is read exactly as the detector
-node reads it; a model trained for an uncertain start averages the readings at the start shifts
-the node averages (``DegreeEstimator.shifts_of``). The question it answers is "how do these models do on runs they were not trained
-on": another sweep, other irregularity seeds, or defect cases outside the training sweep (one-rail
-fastener looseness).
+node reads it (a model trained for an uncertain start averages its readings at the node's start
+shifts, ``DegreeEstimator.shifts_of``). The question it answers is "how do these models do on
+runs they were not trained on": another sweep, other irregularity seeds, or defect cases outside
+the training sweep (one-rail fastener looseness).
 
 :func:`write_degree_model_report` writes ``degree_models.md`` (accuracy, within one class,
 mean absolute and signed degree error per model) with a confusion-matrix PNG per model, and
