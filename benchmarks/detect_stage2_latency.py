@@ -16,7 +16,8 @@ Prints the median and 90th percentile in ms, the ratio to the proposed network a
 the span from 0.1 s AccelerationBlocks of a simulated 10 kHz CRH3 run, wavelength estimate and
 gain normalisation of the corrugation model included), one defect type per row, with the
 number of networks in the model (a seed ensemble runs each member) and of the start-shifted
-reads it averages (``DEFAULT_START_SHIFTS_M``), beside one read of the same model in the same run;
+reads it averages (``--start-shifts``, default ``DEFAULT_START_SHIFTS_M``: one read; with more,
+beside one read of the same model in the same run);
 then the forward pass alone of the node's inference copy (``rail_detect.inference``: BatchNorm
 folded, native convolutions) against the network as trained, on the same inputs.
 
@@ -57,6 +58,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--classes", type=int, default=20, help="output classes (20 = CA void length)")
     ap.add_argument("--shipped", action="store_true", help="also time the shipped models end to end")
+    ap.add_argument("--start-shifts", type=float, nargs="+", default=None, metavar="M",
+                    help="with --shipped: start shifts (m) averaged by the models trained for an uncertain start")
     args = ap.parse_args()
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -96,10 +99,10 @@ def main() -> None:
     print(f"stage 2 per span (input + proposed forward): {total:.2f} ms; goal <= {GOAL_MS:.0f} ms: "
           f"{'met' if total <= GOAL_MS else 'NOT met'}")
     if args.shipped:
-        _shipped(args.repeats)
+        _shipped(args.repeats, args.start_shifts)
 
 
-def _shipped(repeats: int) -> None:
+def _shipped(repeats: int, start_shifts_m: list[float] | None = None) -> None:
     import tempfile
 
     from rail_detect.degree_data import wheelset_span_records
@@ -113,7 +116,7 @@ def _shipped(repeats: int) -> None:
              "seeds_per_speed": 1, "sampling_hz": 10000, "track": {"length_m": 52, "defect_start_m": 8},
              "healthy_twins": True,
              "defects": {"rail_corrugation": {"depth_mm": [0.08], "wavelength_m": [0.13], "length_m": 6}}}
-    est = DegreeEstimator.from_directory()
+    est = DegreeEstimator.from_directory(start_shifts_m=start_shifts_m)
     once = DegreeEstimator.from_directory(start_shifts_m=[0.0])
     with tempfile.TemporaryDirectory() as tmp:
         generate(SweepConfig.from_mapping(sweep), tmp, workers=1, progress=False, shard_size=4)

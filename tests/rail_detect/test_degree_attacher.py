@@ -133,7 +133,6 @@ def test_a_support_defect_is_read_from_the_middle_of_its_first_window(defect, tr
     d = att.on_report(report)
     assert att.failures == 0, att.last_error
     assert d.degree == pytest.approx(degree, abs=tolerance)
-    # the fastener models average five reads from starts within 0.5 m of the one given
-    assert d.evidence['degree_reads'] == (5 if defect['type'] == 'fastener_looseness' else 1)
+    assert d.evidence['degree_reads'] == 1  # the default: one read
     with pytest.raises(ValueError, match="window_length_m"):
         DegreeAttacher(DegreeEstimator.from_directory(None), ref, window_length_m=0.0)

@@ -303,7 +303,7 @@ def test_start_shift_averaging_reads_the_training_crops_at_the_shifted_starts(ti
     # the saved-model evaluation averages the same crops
     offsets = np.full(len(d), d.margin)
     assert shift_averaged_labels(m2, d, offsets, ks)[j] == e.label
-    # one read, as before, with [0]; the CA default is one read too
+    # one read, as before, with [0]; the default is one read too
     one = DegreeEstimator.from_directory(tmp_path, start_shifts_m=[0.0])
     assert one.estimate("ca_void", start, blocks, ref, reference_speed_mps=twin.speed_mps).start_shifts_m == (0.0,)
     assert DegreeEstimator.from_directory(tmp_path).shifts_of(one.models[0]) == (0.0,)

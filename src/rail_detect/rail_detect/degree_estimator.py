@@ -13,9 +13,9 @@ After stage 1 reports a defect type over a span of track, :class:`DegreeEstimato
 3. builds the 5-channel input with the normal-condition reference of the same span
    (arrays, or a :class:`rail_features.reference.TrackReference`) and, for corrugation, the
    wavelength estimated from the measured vertical accelerations (or the one stage 1 gives);
-4. for a model trained for an uncertain start, reads the span from a few starts shifted by
-   tenths of a metre (``start_shifts_m``, default :data:`DEFAULT_START_SHIFTS_M`) and averages
-   the class probabilities;
+4. optionally, for a model trained for an uncertain start, reads the span from a few starts
+   shifted by tenths of a metre (``start_shifts_m``; default :data:`DEFAULT_START_SHIFTS_M`:
+   one read) and averages the class probabilities;
 5. returns a :class:`DegreeEstimate`: degree, unit, confidence (softmax probability of the
    class), stage and model version.
 
@@ -41,11 +41,12 @@ from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_
 __all__ = ["DEFAULT_START_SHIFTS_M", "DegreeEstimate", "DegreeModel", "DegreeEstimator", "concatenate_blocks",
            "default_model_dir", "shift_samples"]
 
-#: Start shifts (m) whose readings are averaged, per degree key, for models trained for an
-#: uncertain start (README_degree, "Start-shift averaging": chosen on a development set and
-#: confirmed on another for the fastener models; for the CA-void models it did not help, so they
-#: read once). Every other model reads its span once.
-DEFAULT_START_SHIFTS_M: dict[str, tuple[float, ...]] = {"fastener_looseness": (-0.5, -0.25, 0.0, 0.25, 0.5)}
+#: Start shifts (m) whose readings are averaged by default, per degree key, for models trained
+#: for an uncertain start: none, every model reads its span once. Five reads within +-0.5 m
+#: were tried on the fastener models (README_degree, "Start-shift averaging"): they gained where
+#: every read stayed within the trained start range, but the node's own path (stream cases,
+#: demo) lost, because near the edges of the stage-1 window its shifted reads leave that range.
+DEFAULT_START_SHIFTS_M: dict[str, tuple[float, ...]] = {}
 
 
 def default_model_dir() -> Path:

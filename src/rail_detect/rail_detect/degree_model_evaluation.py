@@ -88,7 +88,8 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     start_shifts_m : sequence of float, optional
         Start shifts (m) whose readings a model trained for an uncertain start averages, for every
         such model (``[0]``: one read); default the node's (``DEFAULT_START_SHIFTS_M``). From a
-        drawn start near the edge of the margins a shifted crop is clipped to them.
+        drawn start near the edge of the margins a shifted crop is clipped to them, which the node
+        cannot do (it does not know the true start): there these reads are not the node's.
 
     Returns
     -------
