@@ -42,5 +42,5 @@ detector:
     degree_model_path: ''              # stage-2/3 degree models; '' = shipped; 'none' = no degrees
     reference_bag: ''                  # normal-condition bag of the line (as features'); '' = none
     degree_stage2_vehicles: ''         # e.g. 'CRH3': other vehicles use their stage-3 (MFMM) model
-    degree_start_shifts_m: ''          # start shifts (m) averaged by uncertain-start models; '' = defaults, '0' = one read
+    degree_start_shifts_m: ''          # e.g. '-0.5,0,0.5': start shifts (m) averaged by uncertain-start models; '' = default (one read)
     input_queue_depth: 200             # input subscription history; holes in the window grid -> /diagnostics

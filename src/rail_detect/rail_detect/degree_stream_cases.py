@@ -92,7 +92,7 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
 
     ``noise_percent``: white measurement noise, % of RMS, on the stream and on the healthy
     twin that gives the reference (each with its own noise seed). ``start_shifts_m``: as
-    ``DegreeEstimator`` (default the node's start-shift averaging).
+    ``DegreeEstimator`` (default the node's: one read).
     Returns one row per case: the case, the degree read, the stage and model, and the error.
     All cases share one track, irregularity and reference (the healthy twin of the first).
     """
@@ -185,7 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--noise-percent", type=float, default=1.0,
                    help="white measurement noise on the stream and its reference, %% of RMS")
     p.add_argument("--start-shifts", type=float, nargs="+", default=None, metavar="M",
-                   help="start shifts (m) averaged by models trained for an uncertain start (default: the node's; 0 = one read)")
+                   help="start shifts (m) averaged by models trained for an uncertain start (default: the node's, one read)")
     p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement", "rail_corrugation"),
                    default=("fastener_looseness", "ca_mortar_disengagement"),
                    help="defect types to read (default: the support defects; rail_corrugation: corrugation_cases)")

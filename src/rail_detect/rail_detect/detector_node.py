@@ -29,8 +29,8 @@ degree_stage2_vehicles : str
     types get their stage-3 (MFMM-adapted) model. '' = every shipped stage-2 model.
 degree_start_shifts_m : str
     Comma-separated start shifts (m) whose readings a degree model trained for an uncertain start
-    averages, e.g. '-0.5,-0.25,0,0.25,0.5'; '0' = one read; '' = the defaults per defect type
-    (``rail_detect.degree_estimator.DEFAULT_START_SHIFTS_M``).
+    averages, e.g. '-0.5,-0.25,0,0.25,0.5'; '0' or '' = one read (the default,
+    ``rail_detect.degree_estimator.DEFAULT_START_SHIFTS_M``).
 input_queue_depth : int
     History depth of the input subscriptions (default 200, ``rail_msgs_py.qos.DATA_DEPTH``):
     records that arrive while the node is busy wait there, and beyond it the oldest are lost.

@@ -337,7 +337,7 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
                         "one, as a stage-1 span start gives it (default 0: exact)")
     p.add_argument("--degree-start-shifts", type=float, nargs="+", default=None, metavar="M",
                    help="with --degree-models: start shifts (m) whose readings a model trained for an uncertain start "
-                        "averages (default: the detector node's, DEFAULT_START_SHIFTS_M; 0 = one read)")
+                        "averages (default: the detector node's, DEFAULT_START_SHIFTS_M: one read)")
 
 
 def _init_dir(name: str | None) -> Path | None:
