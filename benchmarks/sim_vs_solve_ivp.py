@@ -45,13 +45,13 @@ def main():
     def zhai(dt):
         st = st0.copy()
         k = int(round(T / dt))
-        b = [np.empty((k, nw)), np.empty((k, nw)), np.empty((k, nw, 2)), np.empty((k, nw, 2))]
+        b = [np.empty((k, nw)), np.empty((k, nw)), np.empty((k, nw)), np.empty((k, nw, 2)), np.empty((k, nw, 2))]
         t0 = time.perf_counter()
         zhai_run(st.X, st.V, st.A, st.Aprev, 0, dt, k, True, m, 0.5, 0.5, *b, ws.F, ws.Nw, ws.Qw, ws.Svec,
                  ws.active)
         wall = time.perf_counter() - t0
         stride = int(round(1e-4 / dt))
-        return b[2][stride - 1::stride, 0, :], wall
+        return b[3][stride - 1::stride, 0, :], wall
 
     zhai(1e-4)   # warm-up (numba cache)
     A = np.empty(n)

@@ -110,6 +110,13 @@ def test_input_recombination_is_invertible_and_the_reference_scale_is_removed_pe
     np.testing.assert_allclose(y[:, :, 3:5] * rms + x[:, :, 1:3], x[:, :, 3:5], rtol=1e-4, atol=1e-5)
     np.testing.assert_array_equal(y[:, :, 0], x[:, :, 0])  # wavelength channel untouched
     assert transform_input(x, DegreeSpanConfig()) is x
+    # with side channels (5: reference, 6: measured) the same recombination and scale act on them;
+    # the scale is still the reference vertical and lateral RMS
+    s = np.concatenate([x, 3.0 * x[:, :, 1:2], x[:, :, 3:4]], axis=2)
+    ys = transform_input(s, cfg)
+    np.testing.assert_allclose(ys[:, :, :5], y, rtol=1e-6)
+    np.testing.assert_allclose(ys[:, :, 5] * rms[:, :, 0], 3.0 * x[:, :, 1], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(ys[:, :, 6] * rms[:, :, 0], x[:, :, 3] - 3.0 * x[:, :, 1], rtol=1e-4, atol=1e-4)
 
 
 def _linear_gain(vehicle: str = "CRH3"):
@@ -313,3 +320,47 @@ def test_jitter_with_rms_normalise_refuses_a_log_amplitude():
     with pytest.raises(ValueError, match="log_amplitude_mps2"):
         DegreeSpanConfig(span_length_m=8.0, start_jitter_m=0.5, reference_rms_normalise=True,
                          log_amplitude_mps2=0.1)
+
+
+@pytest.fixture(scope="module")
+def one_rail_sides_dataset(tmp_path_factory):
+    """Loose fasteners on the left rail and on the right rail, with the axle boxes stored."""
+    out = tmp_path_factory.getbasetemp() / "degree_sides"
+    sweep = {**TINY, "name": "degree_sides", "speeds_kmh": [300], "axle_box_sides": True,
+             "track": {"length_m": 14, "defect_start_m": 4},
+             "defects": {"fastener_looseness": {"count": [3], "rail": ["left", "right"]}}}
+    generate(SweepConfig.from_mapping(sweep), out, workers=1, progress=False, shard_size=4)
+    return out
+
+
+def test_side_channels_add_the_axle_boxes_half_difference_and_keep_the_papers_five(one_rail_sides_dataset):
+    from rail_detect.degree_input import SIDE_DEGREE_CHANNELS
+    from rail_sim.dataset.store import Dataset
+
+    span = DegreeSpanConfig(span_length_m=6.0, span_before_m=1.0, samples=256, noise_percent=0.0)
+    five = build_degree_data(one_rail_sides_dataset, "fastener_looseness", span, progress=False)
+    seven = build_degree_data(one_rail_sides_dataset, "fastener_looseness", replace(span, side_channels=True),
+                              progress=False)
+    assert five.X.shape == (2, 4, 5, 256) and seven.X.shape == (2, 4, len(SIDE_DEGREE_CHANNELS), 256)
+    np.testing.assert_array_equal(seven.X[:, :, :5], five.X)
+    # channel 6 is the measured (left - right) / 2, placed on the span as the vertical is
+    with Dataset(one_rail_sides_dataset) as ds:
+        i = next(k for k, s in enumerate(ds.specs) if s.run_id == seven.run_id[0])
+        run, spec = ds[i], ds.specs[i]
+    half = 0.5 * (run.accel[8::2].astype(float) - run.accel[9::2])            # (4, n)
+    rec = wheelset_span_records(np.stack([run.accel[0:8:2], run.accel[1:8:2], half], 1).reshape(12, -1),
+                                run.sample_rate_hz, run.speed_mps, run.start_mileage_m, run.wheelset_offsets_m,
+                                spec.defect["start_m"] - span.span_before_m, span.span_length_m)
+    from rail_detect.degree_input import build_degree_input
+    direct = build_degree_input(rec, rec, run.sample_rate_hz, run.speed_mps, None, span.span_length_m, 256)
+    np.testing.assert_allclose(seven.X[0, :, 6], direct[:, 6], atol=1e-5 * np.abs(direct[:, 6]).max())
+    # both groups (one per rail) show in the side channel against the healthy twin
+    defect = seven.X[:, :, 6] - seven.X[:, :, 5]
+    assert np.all(np.abs(defect[:, :2]).max(axis=-1) > 1e-3)
+
+
+def test_side_channels_need_runs_with_the_axle_boxes(tiny_dataset):
+    span = replace(SPAN, side_channels=True)
+    with pytest.raises(ValueError, match="side_channels needs the axle-box channels"):
+        build_degree_data(tiny_dataset, "ca_void", span, progress=False)
+    assert "side_channels" not in SPAN.to_dict() and span.to_dict()["side_channels"] is True

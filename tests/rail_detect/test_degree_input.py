@@ -101,8 +101,10 @@ def test_bad_shapes_and_values_name_the_field():
     meas, ref = _record(80.0)
     with pytest.raises(ValueError, match=r"measured must have shape \(n_wheelsets, 2, n_samples\)"):
         build_degree_input(meas[:, :1], ref, FS, 80.0, None, SPAN)
-    with pytest.raises(ValueError, match=r"reference must have shape \(n_wheelsets, 2, n_reference_samples\)"):
+    with pytest.raises(ValueError, match=r"reference must have shape \(n_wheelsets, channels, n_reference_samples\)"):
         build_degree_input(meas, ref[:3], FS, 80.0, None, SPAN)
+    with pytest.raises(ValueError, match=r"\(n_wheelsets, channels\) = \(4, 3\) as measured"):
+        build_degree_input(np.concatenate([meas, meas[:, :1]], axis=1), ref, FS, 80.0, None, SPAN)
     with pytest.raises(ValueError, match="alignment='time' needs the reference at the measured speed"):
         build_degree_input(meas, ref, FS, 80.0, None, SPAN, samples=4000, alignment="time",
                            reference_speed_mps=70.0)
@@ -135,3 +137,21 @@ def test_degree_classes_match_the_paper_grids():
     with pytest.raises(ValueError, match="defect must be one of"):
         degree_classes("squat")
     assert type(corr).from_dict(corr.to_dict()) == corr
+
+
+def test_a_third_record_channel_becomes_the_two_side_channels_after_the_papers_five():
+    from rail_detect.degree_input import SIDE_DEGREE_CHANNELS, axle_box_half_difference
+
+    meas, ref = _record(80.0)
+    half_m, half_r = axle_box_half_difference(meas[:, :1], -meas[:, 1:]), 0.25 * ref[:, :1]
+    out = build_degree_input(np.concatenate([meas, half_m], 1), np.concatenate([ref, half_r], 1), FS, 80.0, None,
+                             SPAN, samples=512)
+    plain = build_degree_input(meas, ref, FS, 80.0, None, SPAN, samples=512)
+    assert out.shape == (4, len(SIDE_DEGREE_CHANNELS), 512)
+    np.testing.assert_array_equal(out[:, :5], plain)
+    # the side channels are placed on the span exactly as the vertical and lateral channels are
+    both = build_degree_input(np.concatenate([half_m, half_m], 1), np.concatenate([half_r, half_r], 1), FS, 80.0,
+                              None, SPAN, samples=512)
+    np.testing.assert_allclose(out[:, 6], both[:, 3], atol=1e-6)
+    np.testing.assert_allclose(out[:, 5], both[:, 1], atol=1e-6)
+    np.testing.assert_allclose(half_m[:, 0], 0.5 * (meas[:, 0] + meas[:, 1]))

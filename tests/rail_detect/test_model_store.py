@@ -169,3 +169,11 @@ def test_degree_model_metadata_fills_classes_channels_and_kind(tmp_path):
     with pytest.raises(ValueError, match="input_shape must be"):
         degree_model_metadata("ca_void", stage=2, input_shape=(4, 3, 256), sampling_rate_hz=1.0,
                               span_length_m=1.0, vehicle_type="x", manifest={})
+
+
+def test_degree_model_metadata_names_the_side_channels_of_a_seven_channel_model():
+    from rail_detect.degree_input import SIDE_DEGREE_CHANNELS
+
+    meta = degree_model_metadata("fastener_looseness", stage=2, input_shape=(4, 7, 256), sampling_rate_hz=1e4,
+                                 span_length_m=17.0, vehicle_type="CRH3", manifest={})
+    assert meta.feature_names == list(SIDE_DEGREE_CHANNELS) and meta.feature_names[:5] == list(DEGREE_CHANNELS)

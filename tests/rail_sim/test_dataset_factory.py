@@ -116,3 +116,22 @@ def test_dask_cluster_gives_the_same_dataset(reference, tmp_path):
     a, b = _arrays(reference), _arrays(tmp_path / 'ds')
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_a_sweep_with_axle_box_sides_stores_them_after_the_usual_channels(reference, tmp_path):
+    """The first eight channels are the dataset without the option, to the bit; the axle boxes
+    follow, left then right per wheelset, and average to the wheelset centre."""
+    out = tmp_path / 'sides'
+    generate(SweepConfig.from_mapping({**TINY, 'axle_box_sides': True}), out, shard_size=2, workers=1,
+             progress=False)
+    plain = _arrays(reference)
+    with Dataset(out) as ds:
+        assert len(ds) == 4
+        for i, spec in enumerate(ds.specs):
+            run = ds[i]
+            assert run.channels[8:10] == ('wheelset_1/left/vertical', 'wheelset_1/right/vertical')
+            assert run.channels[14:] == ('wheelset_4/left/vertical', 'wheelset_4/right/vertical')
+            assert run.accel.shape[0] == 16
+            np.testing.assert_array_equal(run.accel[:8], plain[spec.run_id])
+            centre = 0.5 * (run.accel[8::2].astype(float) + run.accel[9::2])
+            np.testing.assert_allclose(centre, run.accel[0:8:2], atol=1e-5 * np.abs(run.accel[0:8:2]).max())

@@ -5,7 +5,7 @@ import collections
 
 import pytest
 
-from rail_sim.dataset.sweep import SweepConfig, expand, subset
+from rail_sim.dataset.sweep import RunSpec, SweepConfig, expand, subset
 
 
 def test_default_sweep_has_the_papers_run_counts_per_vehicle():
@@ -177,3 +177,21 @@ def test_a_range_of_defect_starts_draws_each_run_its_own_start_and_keeps_the_twi
     # a sweep with one start serialises as before the range existed (its datasets keep their hash)
     assert 'defect_start_range_m' not in fixed.to_dict()
     assert ranged.to_dict()['defect_start_range_m'] == [6.0, 12.5]
+
+
+def test_axle_box_sides_are_a_sweep_option_that_leaves_sweeps_without_them_as_they_were():
+    base = {'name': 'sides', 'vehicles': ['CRH3'], 'psds': ['chinese_hsr'], 'speeds_kmh': [300],
+            'seeds_per_speed': 1, 'defects': {'fastener_looseness': {'count': [2], 'rail': 'left'}}}
+    plain = SweepConfig.from_mapping(base)
+    sides = SweepConfig.from_mapping({**base, 'axle_box_sides': True})
+    assert 'axle_box_sides' not in plain.to_dict()
+    assert SweepConfig.from_mapping({**base, 'axle_box_sides': False}).config_hash() == plain.config_hash()
+    assert sides.config_hash() != plain.config_hash()
+    runs, runs_sides = expand(plain), expand(sides)
+    # the same runs (ids, seeds, tracks), told to store the axle boxes too
+    assert [r.run_id for r in runs] == [r.run_id for r in runs_sides]
+    assert all(r.axle_box_sides for r in runs_sides) and not any(r.axle_box_sides for r in runs)
+    assert 'axle_box_sides' not in runs[0].to_dict()
+    assert RunSpec.from_dict(runs_sides[1].to_dict()) == runs_sides[1]
+    with pytest.raises(ValueError, match='axle_box_sides: must be true or false'):
+        SweepConfig.from_mapping({**base, 'axle_box_sides': 'yes'})

@@ -1,8 +1,11 @@
 """Top-level run API: configuration checks, output shapes and units, streaming equals whole run."""
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from rail_sim.defects import DippedJoint
+from rail_sim.signal_out import WhiteNoise
 from rail_sim.simulate import SimulationConfig, iter_blocks, simulate
 
 
@@ -106,3 +109,39 @@ def test_a_wheel_flat_takes_the_vehicles_wheel_radius():
     expected = dataclasses.replace(flat, wheel_radius_m=float(r0)).radius_deviation(th)
     np.testing.assert_allclose(table[0, 0], expected)
     assert np.count_nonzero(table[0, 0]) != np.count_nonzero(flat.radius_deviation(th))
+
+
+def test_axle_boxes_mirror_a_one_rail_defect_and_see_no_roll_from_a_symmetric_one():
+    """On a track without irregularity the vehicle and the track are mirror-symmetric: loose
+    fasteners on the left rail give the same vertical response as on the right rail and an
+    opposite left-right half difference; on both rails, none. Each axle box reads the wheelset
+    centre plus or minus its lateral position (1.0 m) times the roll acceleration."""
+    from rail_sim.vehicle import axle_box_half_distances, build_vehicle, load_vehicle
+
+    def run(rail):
+        return simulate(SimulationConfig(vehicle='CRH3', speed_kmh=300, length_m=8, start_m=100, psd='none',
+                                         defects=({'type': 'fastener_looseness', 'start_m': 102.0, 'count': 3,
+                                                   'rail': rail},)))
+
+    left, right, both = run('left'), run('right'), run('both')
+    half = lambda r: 0.5 * (r.acc_axle_box_vertical[:, 0] - r.acc_axle_box_vertical[:, 1])  # noqa: E731
+    scale = np.abs(half(left)).max()
+    assert scale > 0.1                                   # m/s^2: the one-rail group is felt
+    np.testing.assert_allclose(left.acc_vertical, right.acc_vertical, atol=1e-6 * np.abs(left.acc_vertical).max())
+    np.testing.assert_allclose(half(left), -half(right), atol=1e-6 * scale)
+    assert np.abs(half(both)).max() < 1e-6 * scale
+    np.testing.assert_array_equal(axle_box_half_distances(build_vehicle(load_vehicle('CRH3'))), [1.0] * 4)
+    np.testing.assert_allclose(left.acc_axle_box_vertical[:, 0], left.acc_vertical + 1.0 * left.acc_roll)
+    np.testing.assert_allclose(left.acc_axle_box_vertical[:, 1], left.acc_vertical - 1.0 * left.acc_roll)
+
+
+def test_axle_box_noise_is_drawn_apart_so_the_other_channels_keep_their_noise():
+    cfg = SimulationConfig(vehicle='CRH3', speed_kmh=300, length_m=3, start_m=100, psd='chinese_hsr',
+                           irregularity_seed=4, noise_percent=5.0, noise_seed=11)
+    noisy, clean = simulate(cfg), simulate(replace(cfg, noise_percent=0.0))
+    expect = WhiteNoise(5.0, 11).process(np.concatenate([clean.acc_vertical, clean.acc_lateral]))
+    np.testing.assert_array_equal(np.concatenate([noisy.acc_vertical, noisy.acc_lateral]), expect)
+    d = noisy.acc_axle_box_vertical - clean.acc_axle_box_vertical
+    rms = np.sqrt((clean.acc_axle_box_vertical ** 2).mean(axis=-1))
+    assert np.all(np.abs(np.sqrt((d ** 2).mean(axis=-1)) / rms - 0.05) < 0.01)   # 5 % of each box's RMS
+    np.testing.assert_array_equal(noisy.acc_roll, clean.acc_roll)                # the roll itself is not a sensor

@@ -53,7 +53,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from .degree_classes import degree_classes
-from .degree_input import build_degree_input
+from .degree_input import axle_box_half_difference, build_degree_input
 
 try:
     from tqdm.auto import tqdm
@@ -142,6 +142,12 @@ class DegreeSpanConfig:
         epoch (:attr:`DegreeData.margin`). ``span_before_m`` must then leave room ahead of the
         defect for the earliest start. Space alignment only. The node builds the same margins
         and reads the span cut from their centre (the FFT resampling depends on the record length).
+    side_channels : bool
+        Add the half difference of the left and right axle boxes' vertical accelerations,
+        reference and measured, as channels 5 and 6 of each wheelset
+        (:data:`rail_detect.degree_input.SIDE_DEGREE_CHANNELS`): a group of loose fasteners on
+        one rail shows in it at full strength. Needs datasets with ``axle_box_sides``; the
+        measured-minus-reference, gain and RMS options act on these channels as on the others.
     """
 
     span_length_m: float = 12.0
@@ -157,6 +163,7 @@ class DegreeSpanConfig:
     reference_rms_normalise: bool = False
     gain_normalise: bool = False
     start_jitter_m: float = 0.0
+    side_channels: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.start_jitter_m) and 0 <= self.start_jitter_m <= 0.5 * self.span_length_m):
@@ -180,8 +187,12 @@ class DegreeSpanConfig:
             raise ValueError(f"noise_percent must be in [0, 50]; got {self.noise_percent!r}")
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON form (model metadata ``extra``)."""
-        return asdict(self)
+        """JSON form (model metadata ``extra``); ``side_channels`` only when set, so the
+        metadata of models without them stays as it was."""
+        d = asdict(self)
+        if not self.side_channels:
+            del d["side_channels"]
+        return d
 
     @property
     def margin_samples(self) -> int:
@@ -360,20 +371,22 @@ def gain_scale(gain: Any, speed_mps: Any, wavelength_m: Any) -> np.ndarray:
 
 
 def normalise_reference_rms(x: np.ndarray) -> np.ndarray:
-    """Divide the four acceleration channels of each input by the RMS of its own reference
-    channels over all its wheelsets and samples, in place (:attr:`DegreeSpanConfig.reference_rms_normalise`).
+    """Divide the acceleration channels (1 onwards) of each input by the RMS of its own reference
+    vertical and lateral channels over all its wheelsets and samples, in place
+    (:attr:`DegreeSpanConfig.reference_rms_normalise`).
 
-    ``x`` is one input ``(nw, 5, L)`` or a stack ``(N, nw, 5, L)``; returns ``x``.
+    ``x`` is one input ``(nw, C, L)`` or a stack ``(N, nw, C, L)``, C = 5 or 7; returns ``x``.
     """
     ref = x[..., 1:3, :].astype(np.float64)
     rms = np.sqrt((ref ** 2).mean(axis=(-3, -2, -1), keepdims=True))
-    x[..., 1:5, :] /= np.maximum(rms, 1e-12).astype(x.dtype)
+    x[..., 1:, :] /= np.maximum(rms, 1e-12).astype(x.dtype)
     return x
 
 
 def transform_input(x: np.ndarray, config: DegreeSpanConfig, *, gain: Any = None, speed_mps: Any = None,
                     wavelength_m: Any = None) -> np.ndarray:
-    """Apply the optional input recombination / compression of ``config`` to ``(..., 5, L)`` inputs.
+    """Apply the optional input recombination / compression of ``config`` to ``(..., C, L)`` inputs
+    (C = 5, or 7 with side channels).
 
     ``gain`` (a CorrugationGain of the vehicle), ``speed_mps`` (m/s; shape (N,) for a stack) and
     ``wavelength_m`` (per wheelset, m) are needed when ``config.gain_normalise`` is set.
@@ -384,18 +397,20 @@ def transform_input(x: np.ndarray, config: DegreeSpanConfig, *, gain: Any = None
     y = np.array(x, dtype=np.float32, copy=True)
     if config.measured_minus_reference:
         y[..., 3:5, :] -= y[..., 1:3, :]
+        if y.shape[-2] == 7:
+            y[..., 6, :] -= y[..., 5, :]
     if config.gain_normalise:
         if gain is None or speed_mps is None or wavelength_m is None:
             raise ValueError("gain_normalise: gain, speed_mps and wavelength_m are required")
         scale = gain_scale(gain, speed_mps, wavelength_m)
         if scale.shape != y.shape[:-2]:
             raise ValueError(f"wavelength_m: shape {np.shape(wavelength_m)} does not match inputs {y.shape}")
-        y[..., 1:5, :] *= scale[..., None, None].astype(np.float32)
+        y[..., 1:, :] *= scale[..., None, None].astype(np.float32)
     if config.reference_rms_normalise:
         normalise_reference_rms(y)
     if config.log_amplitude_mps2 is not None:
-        a = y[..., 1:5, :]
-        y[..., 1:5, :] = np.sign(a) * np.log1p(np.abs(a) / config.log_amplitude_mps2)
+        a = y[..., 1:, :]
+        y[..., 1:, :] = np.sign(a) * np.log1p(np.abs(a) / config.log_amplitude_mps2)
     return y
 
 
@@ -423,8 +438,9 @@ def wheelset_span_records(accel: np.ndarray, fs_hz: float, speed_mps: float, sta
 
     Parameters
     ----------
-    accel : ndarray, shape (2 * n_wheelsets, n)
-        Channels ``wheelset_i/vertical, wheelset_i/lateral`` in wheelset order, m/s^2.
+    accel : ndarray, shape (c * n_wheelsets, n)
+        ``c`` channels per wheelset in wheelset order, m/s^2: ``wheelset_i/vertical,
+        wheelset_i/lateral`` (c = 2), and the axle-box side half-difference third (c = 3).
     fs_hz, speed_mps : float
         Rate (Hz) and speed (m/s).
     start_mileage_m : float
@@ -436,22 +452,24 @@ def wheelset_span_records(accel: np.ndarray, fs_hz: float, speed_mps: float, sta
 
     Returns
     -------
-    ndarray, shape (n_wheelsets, 2, m)
+    ndarray, shape (n_wheelsets, c, m)
         ``m = floor(span_length_m * fs / v) + 2`` samples from where each wheelset enters the
         span; zero where the record ends first (build_degree_input pads those anyway).
     """
     a = np.asarray(accel, dtype=np.float64)
     offsets = np.asarray(wheelset_offsets_m, dtype=np.float64)
     nw = offsets.size
-    if a.ndim != 2 or a.shape[0] != 2 * nw:
-        raise ValueError(f"accel must have shape (2 * n_wheelsets, n) = ({2 * nw}, n); got {a.shape}")
+    if a.ndim != 2 or a.shape[0] not in (2 * nw, 3 * nw):
+        raise ValueError(f"accel must have shape (2 * n_wheelsets, n) = ({2 * nw}, n), or ({3 * nw}, n) "
+                         f"with side channels; got {a.shape}")
+    c = a.shape[0] // nw
     m = int(math.floor(span_length_m * fs_hz / speed_mps)) + 2
-    out = np.zeros((nw, 2, m))
+    out = np.zeros((nw, c, m))
     for w in range(nw):
         k0 = int(math.ceil((span_start + offsets[w] - start_mileage_m) * fs_hz / speed_mps - 1e-9))
         if k0 < 0:
             raise ValueError(f"wheelset {w + 1} enters the span at {span_start} m before the record starts")
-        seg = a[2 * w:2 * w + 2, k0:k0 + m]
+        seg = a[c * w:c * w + c, k0:k0 + m]
         out[w, :, :seg.shape[1]] = seg
     return out
 
@@ -479,6 +497,23 @@ def _noisy(x: np.ndarray, percent: float, seed: int) -> np.ndarray:
     return add_white_noise(x, percent, int(seed) % (2 ** 63))
 
 
+def _measured_records(run: Any, config: DegreeSpanConfig, noise_seed: int) -> tuple[np.ndarray, float]:
+    """A run's records at the input rate with the input's measurement noise: ``(2 nw, n)``
+    (vertical, lateral per wheelset), or ``(3 nw, n)`` with ``config.side_channels`` (the axle-box
+    half-difference third, from left and right axle boxes that each get their own noise)."""
+    nw = len(run.wheelset_offsets_m)
+    rec, fs = decimate_record(run.accel[:2 * nw], run.sample_rate_hz, config.sampling_hz)
+    rec = _noisy(rec, config.noise_percent, noise_seed)
+    if not config.side_channels:
+        return rec, fs
+    boxes, _ = decimate_record(run.accel[2 * nw:4 * nw], run.sample_rate_hz, config.sampling_hz)
+    boxes = _noisy(boxes, config.noise_percent, (noise_seed * 6151 + 2) % (2 ** 63))
+    out = np.empty((3 * nw, rec.shape[1]))
+    out[0::3], out[1::3] = rec[0::2], rec[1::2]
+    out[2::3] = axle_box_half_difference(boxes[0::2], boxes[1::2])
+    return out, fs
+
+
 def run_degree_input(spec: Any, run: Any, twin_run: Any, twin_spec: Any,
                      config: DegreeSpanConfig, gain: Any = None) -> tuple[np.ndarray, np.ndarray, float]:
     """Stage-2 input of one defective run and its healthy twin (``gain``: the vehicle's
@@ -486,22 +521,26 @@ def run_degree_input(spec: Any, run: Any, twin_run: Any, twin_spec: Any,
 
     Returns
     -------
-    x : ndarray, shape (n_wheelsets, 5, L), float32
+    x : ndarray, shape (n_wheelsets, 5, L) (7 with ``config.side_channels``), float32
     wavelength_m : ndarray, shape (n_wheelsets,)
     fs_hz : float
         Rate of the records used.
     """
-    for r in (run, twin_run):
+    for r, sp in ((run, spec), (twin_run, twin_spec)):
         nw = len(r.wheelset_offsets_m)
         expected = tuple(f"wheelset_{w}/{d}" for w in range(1, nw + 1) for d in ("vertical", "lateral"))
-        if tuple(r.channels) != expected:
-            raise ValueError(f"run channels must be {expected}; got {tuple(r.channels)}")
-    meas, fs = decimate_record(run.accel, run.sample_rate_hz, config.sampling_hz)
-    ref, fs_ref = decimate_record(twin_run.accel, twin_run.sample_rate_hz, config.sampling_hz)
+        sides = tuple(f"wheelset_{w}/{side}/vertical" for w in range(1, nw + 1) for side in ("left", "right"))
+        if tuple(r.channels) not in (expected, expected + sides):
+            raise ValueError(f"run channels must be {expected}, optionally followed by {sides}; "
+                             f"got {tuple(r.channels)}")
+        if config.side_channels and tuple(r.channels) != expected + sides:
+            raise ValueError(f"side_channels needs the axle-box channels {sides} (a sweep with "
+                             f"axle_box_sides: true); run {sp.run_id} has {tuple(r.channels)}")
+    twin_seed = (int(twin_spec.noise_seed) * 7919 + 1) % (2 ** 63)
+    meas, fs = _measured_records(run, config, int(spec.noise_seed))
+    ref, fs_ref = _measured_records(twin_run, config, twin_seed)
     if not math.isclose(fs, fs_ref):
         raise ValueError(f"run {spec.run_id} and its twin have different rates ({fs} / {fs_ref} Hz)")
-    meas = _noisy(meas, config.noise_percent, spec.noise_seed)
-    ref = _noisy(ref, config.noise_percent, (int(twin_spec.noise_seed) * 7919 + 1) % (2 ** 63))
     start = span_start_m(spec.defect, config)
     m_rec = wheelset_span_records(meas, fs, run.speed_mps, run.start_mileage_m, run.wheelset_offsets_m,
                                   start, config.span_length_m)

@@ -387,6 +387,9 @@ class DegreeEstimator:
         chosen, stage, mismatch = self.select(defect, vt)
         meta = chosen.metadata
         cfg = self.span_config(chosen)
+        if cfg.side_channels:
+            raise ValueError(f"model {chosen.path.name} reads the axle boxes' side channels, which the "
+                             f"AxleBoxAcceleration stream does not carry; use a model without side_channels")
         build = cfg.with_margin()
         span_len = float(build.span_length_m)
         start = float(defect_start_m) - build.span_before_m

@@ -31,6 +31,15 @@ the non-zero length carries the speed. Two alignments are offered:
 In both modes all five channels are zero in the padded part (the wavelength channel is
 constant over the covered part only), so "no data" is one unambiguous value.
 
+Axle-box side channels (an extension beyond the paper)
+------------------------------------------------------
+A wheelset's centre vertical acceleration averages the two rails, so a defect on one rail
+reaches it at about half strength and the same as on the other rail. Where each axle box has its
+own accelerometer, records of shape ``(n_wheelsets, 3, n)`` carry a third channel, the half
+difference ``(a_left - a_right) / 2`` of the left and right axle boxes' vertical accelerations
+(m/s^2; :func:`axle_box_half_difference`), and the input gains two channels per wheelset,
+:data:`SIDE_CHANNELS` (reference, measured), after the paper's five: ``(n_wheelsets, 7, L)``.
+
 Notes
 -----
 Space resampling is band-limited (FFT) resampling of the record extended by reflected copies
@@ -49,7 +58,11 @@ import numpy as np
 __all__ = [
     "DEGREE_CHANNELS",
     "N_DEGREE_CHANNELS",
+    "SIDE_CHANNELS",
+    "SIDE_DEGREE_CHANNELS",
+    "axle_box_half_difference",
     "build_degree_input",
+    "degree_channels",
     "time_aligned_samples",
 ]
 
@@ -62,6 +75,28 @@ DEGREE_CHANNELS: tuple[str, ...] = (
     "measured_lateral_accel_mps2",
 )
 N_DEGREE_CHANNELS = len(DEGREE_CHANNELS)
+
+#: The two channels the axle-box side records add, after :data:`DEGREE_CHANNELS`.
+SIDE_CHANNELS: tuple[str, ...] = (
+    "reference_side_difference_accel_mps2",
+    "measured_side_difference_accel_mps2",
+)
+#: Channel names of one wheelset's data matrix with axle-box side channels.
+SIDE_DEGREE_CHANNELS: tuple[str, ...] = DEGREE_CHANNELS + SIDE_CHANNELS
+
+
+def degree_channels(side_channels: bool = False) -> tuple[str, ...]:
+    """Channel names of one wheelset's input: the paper's five, or seven with the side channels."""
+    return SIDE_DEGREE_CHANNELS if side_channels else DEGREE_CHANNELS
+
+
+def axle_box_half_difference(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``(left - right) / 2`` of the left and right axle boxes' vertical accelerations, m/s^2.
+
+    With rigid-wheelset kinematics this is ``b * roll''`` (``b`` the axle boxes' lateral
+    position): the part of the axle-box response that tells one rail from the other.
+    """
+    return 0.5 * (np.asarray(left, dtype=np.float64) - np.asarray(right, dtype=np.float64))
 
 Alignment = Literal["space", "time"]
 
@@ -81,10 +116,11 @@ def _accel_array(x: object, name: str) -> np.ndarray:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name} must be a real array of shape (n_wheelsets, 2, n_samples): {exc}") from None
-    if arr.ndim != 3 or arr.shape[1] != 2 or arr.shape[0] < 1 or arr.shape[2] < 2:
+    if arr.ndim != 3 or arr.shape[1] not in (2, 3) or arr.shape[0] < 1 or arr.shape[2] < 2:
         raise ValueError(
             f"{name} must have shape (n_wheelsets, 2, n_samples) with channels "
-            f"(vertical, lateral) and n_samples >= 2; got shape {arr.shape}"
+            f"(vertical, lateral), or (n_wheelsets, 3, n_samples) with the axle-box side "
+            f"half-difference third, and n_samples >= 2; got shape {arr.shape}"
         )
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
@@ -183,10 +219,11 @@ def build_degree_input(
 
     Parameters
     ----------
-    measured : array_like, shape (n_wheelsets, 2, n_samples)
-        Measured axle-box accelerations (vertical, lateral), m/s^2, wheelsets in passage order;
-        sample 0 of wheelset ``i`` is where that wheelset enters the span.
-    reference : array_like, shape (n_wheelsets, 2, n_reference_samples)
+    measured : array_like, shape (n_wheelsets, 2, n_samples) or (n_wheelsets, 3, n_samples)
+        Measured axle-box accelerations (vertical, lateral[, side half-difference]), m/s^2,
+        wheelsets in passage order; sample 0 of wheelset ``i`` is where that wheelset enters the
+        span.
+    reference : array_like, the same number of channels as ``measured``
         Normal-condition accelerations of the same wheelsets over the same span, from sample 0 at
         the span start, m/s^2, at the same rate; taken at ``reference_speed_mps``.
     fs_hz : float
@@ -211,9 +248,10 @@ def build_degree_input(
 
     Returns
     -------
-    numpy.ndarray, shape (n_wheelsets, 5, samples)
-        Channels in the order of :data:`DEGREE_CHANNELS`; zeros where a record does not cover
-        the span (the wavelength channel follows the measured record's coverage).
+    numpy.ndarray, shape (n_wheelsets, 5, samples), or (n_wheelsets, 7, samples) for 3-channel records
+        Channels in the order of :data:`DEGREE_CHANNELS` (:data:`SIDE_DEGREE_CHANNELS`); zeros
+        where a record does not cover the span (the wavelength channel follows the measured
+        record's coverage).
 
     Raises
     ------
@@ -224,10 +262,10 @@ def build_degree_input(
     """
     meas = _accel_array(measured, "measured")
     ref = _accel_array(reference, "reference")
-    if ref.shape[0] != meas.shape[0]:
+    if ref.shape[:2] != meas.shape[:2]:
         raise ValueError(
-            f"reference must have shape (n_wheelsets, 2, n_reference_samples) with n_wheelsets = "
-            f"{meas.shape[0]} as measured; got shape {ref.shape}"
+            f"reference must have shape (n_wheelsets, channels, n_reference_samples) with "
+            f"(n_wheelsets, channels) = {meas.shape[:2]} as measured; got shape {ref.shape}"
         )
     fs = _positive(fs_hz, "fs_hz")
     v = _positive(speed_mps, "speed_mps")
@@ -265,8 +303,12 @@ def build_degree_input(
                 f"reference_speed_mps={v_ref} (use alignment='space')"
             )
 
-    out = np.zeros((nw, N_DEGREE_CHANNELS, samples), dtype=np.float64)
-    out[:, 1:3], _ = _place(ref, fs, v_ref, span, samples, alignment)
-    out[:, 3:5], n_cov = _place(meas, fs, v, span, samples, alignment)
+    sides = meas.shape[1] == 3
+    out = np.zeros((nw, len(degree_channels(sides)), samples), dtype=np.float64)
+    r, _ = _place(ref, fs, v_ref, span, samples, alignment)
+    m, n_cov = _place(meas, fs, v, span, samples, alignment)
+    out[:, 1:3], out[:, 3:5] = r[:, :2], m[:, :2]
+    if sides:
+        out[:, 5], out[:, 6] = r[:, 2], m[:, 2]
     out[:, 0, :n_cov] = lam[:, None]
     return out.astype(dtype, copy=False)

@@ -403,17 +403,20 @@ def degree_model_metadata(
     loss weights in ``extra`` (e.g. ``{"source_vehicle_type": "CRH3", "k": [1, 1, 1]}``).
     """
     from .degree_classes import degree_classes
-    from .degree_input import DEGREE_CHANNELS
+    from .degree_input import DEGREE_CHANNELS, SIDE_DEGREE_CHANNELS
 
     if stage not in (2, 3):
         raise ValueError(f"stage must be 2 or 3; got {stage!r}")
     shape = [int(s) for s in input_shape]
-    if len(shape) != 3 or shape[1] != len(DEGREE_CHANNELS):
-        raise ValueError(f"input_shape must be (n_wheelsets, {len(DEGREE_CHANNELS)}, L); got {tuple(shape)}")
+    allowed = (len(DEGREE_CHANNELS), len(SIDE_DEGREE_CHANNELS))
+    if len(shape) != 3 or shape[1] not in allowed:
+        raise ValueError(f"input_shape must be (n_wheelsets, C, L) with C in {allowed} (without / with "
+                         f"axle-box side channels); got {tuple(shape)}")
+    channels = SIDE_DEGREE_CHANNELS if shape[1] == len(SIDE_DEGREE_CHANNELS) else DEGREE_CHANNELS
     return ModelMetadata(
         model_kind=f"stage{stage}_degree/{defect}",
         class_definitions=degree_classes(defect).to_dict(),
-        feature_names=list(DEGREE_CHANNELS),
+        feature_names=list(channels),
         input_shape=shape,
         sampling_rate_hz=float(sampling_rate_hz),
         span_length_m=float(span_length_m),

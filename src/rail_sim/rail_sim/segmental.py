@@ -186,7 +186,7 @@ class _State:
 class SegmentalSolver:
     """Runs the coupled model over ``n_steps`` steps of ``dt`` and yields per-step outputs in chunks.
 
-    Outputs per chunk: (acc_v (n, nw), acc_l (n, nw), N (n, nw, 2), Q (n, nw, 2)) at steps
+    Outputs per chunk: (acc_v (n, nw), acc_l (n, nw), N (n, nw, 2), Q (n, nw, 2), acc_r (n, nw)) at steps
     1..n_steps (t = dt, 2 dt, ...). The initial state is the static equilibrium of segment 0.
     """
 
@@ -307,7 +307,7 @@ class SegmentalSolver:
         st = self._initial_state(seg, m, ws)
         rec_from = 0                      # outputs of steps > rec_from are yielded from this segment
         buf = [np.empty((chunk_steps, nw)), np.empty((chunk_steps, nw)),
-               np.empty((chunk_steps, nw, 2)), np.empty((chunk_steps, nw, 2))]
+               np.empty((chunk_steps, nw, 2)), np.empty((chunk_steps, nw, 2)), np.empty((chunk_steps, nw))]
         while True:
             L = seg.length_m
             if self.s.whole_track:
@@ -324,7 +324,7 @@ class SegmentalSolver:
                 stop = step_e if (snapshot is not None or step_h <= st.step) else step_h
                 n = min(chunk_steps, stop - st.step)
                 zhai_run(st.X, st.V, st.A, st.Aprev, st.step, self.dt, n, st.first, m, self.psi, self.phi,
-                         buf[0], buf[1], buf[2], buf[3], ws.F, ws.Nw, ws.Qw, ws.Svec, ws.active)
+                         buf[0], buf[1], buf[4], buf[2], buf[3], ws.F, ws.Nw, ws.Qw, ws.Svec, ws.active)
                 if not np.isfinite(st.X[0]):
                     raise FloatingPointError("integration diverged (non-finite state); reduce dt")
                 st.first = False

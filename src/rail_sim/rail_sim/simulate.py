@@ -11,7 +11,13 @@ Outputs (REP-103; forces in N, accelerations in m/s^2, mileage in m):
 * ``normal_force`` (nw, 2, ns): wheel-rail normal force, compression positive; wheel 0 left, 1 right;
 * ``lateral_force`` (nw, 2, ns): lateral force of the wheel on the rail, +y;
 * ``mileage_m`` (nw, ns): track position of every wheelset at every sample;
-* ``time_s`` (ns,).
+* ``time_s`` (ns,);
+* ``acc_roll`` (nw, ns): wheelset roll acceleration, rad/s^2 (right-handed about x; no noise);
+* ``acc_axle_box_vertical`` (nw, 2, ns): vertical acceleration of the left (0) and right (1) axle
+  boxes, ``acc_vertical +/- b * acc_roll`` at the primary springs' lateral position ``b``
+  (:func:`rail_sim.vehicle.axle_box_half_distances`), m/s^2: what one accelerometer per axle box
+  reads. Measurement noise is drawn for each axle box on its own (its own running RMS, from a
+  stream derived from ``noise_seed``), so the other outputs keep their draws.
 
 Signals are computed at the integration rate 1/dt and decimated with the anti-alias FIR of
 :class:`rail_sim.signal_out.Decimator` to ``rate_hz``. :func:`simulate` is exactly the concatenation
@@ -35,7 +41,7 @@ from .irregularity import PSD_NAMES, make_irregularity_field
 from .segmental import ModelFactory, SegmentalSolver, SegmentSettings
 from .signal_out import Decimator, WhiteNoise
 from .track import LooseFastener, TrackParameters, fastener_positions
-from .vehicle import available_vehicles, build_vehicle, load_vehicle
+from .vehicle import available_vehicles, axle_box_half_distances, build_vehicle, load_vehicle
 
 __all__ = ['OUTPUT_RATES_HZ', 'SimulationConfig', 'SimulationBlock', 'SimulationResult', 'simulate', 'iter_blocks']
 
@@ -141,6 +147,8 @@ class SimulationBlock:
     normal_force: np.ndarray
     lateral_force: np.ndarray
     mileage_m: np.ndarray
+    acc_roll: np.ndarray
+    acc_axle_box_vertical: np.ndarray
 
 
 @dataclass
@@ -158,6 +166,8 @@ class SimulationResult:
     static_wheel_loads_N: np.ndarray
     wall_time_s: float
     n_segments: int
+    acc_roll: np.ndarray
+    acc_axle_box_vertical: np.ndarray
 
     @property
     def n_wheelsets(self) -> int:
@@ -318,6 +328,9 @@ def iter_blocks(config: SimulationConfig, block_s: float = 0.1, _solver_out: Opt
     fs = 1.0 / cfg.dt_s
     dec = Decimator(fs, cfg.rate_hz)
     noise = WhiteNoise(cfg.noise_percent, cfg.noise_seed) if cfg.noise_percent > 0 else None
+    side_noise = (WhiteNoise(cfg.noise_percent, _axle_box_noise_seed(cfg.noise_seed))
+                  if cfg.noise_percent > 0 else None)
+    arm = axle_box_half_distances(veh)[:, None, None] * np.array([1.0, -1.0])[None, :, None]
     chunk = max(1, int(round(block_s / cfg.dt_s)))
     offs = np.asarray(veh.ws_offset_m, float)
     step0 = -cfg.n_run_in_steps          # output step index of the next sample (t = (step0 + 1) dt)
@@ -332,20 +345,24 @@ def iter_blocks(config: SimulationConfig, block_s: float = 0.1, _solver_out: Opt
         al = y[nw:2 * nw]
         N = y[2 * nw:4 * nw].reshape(nw, 2, n)
         Q = y[4 * nw:6 * nw].reshape(nw, 2, n)
+        roll = y[6 * nw:7 * nw]
+        sides = av[:, None, :] + arm * roll[:, None, :]
         t = aux[0]
         if noise is not None:
             acc = noise.process(np.concatenate([av, al]))
             av, al = acc[:nw], acc[nw:]
+            sides = side_noise.process(sides)
         mil = cfg.start_m + cfg.speed_m_s * t[None, :] - offs[:, None]
         return SimulationBlock(time_s=t, acc_vertical=np.ascontiguousarray(av), acc_lateral=np.ascontiguousarray(al),
                                normal_force=np.ascontiguousarray(N), lateral_force=np.ascontiguousarray(Q),
-                               mileage_m=mil)
+                               mileage_m=mil, acc_roll=np.ascontiguousarray(roll),
+                               acc_axle_box_vertical=np.ascontiguousarray(sides))
 
-    for acc_v, acc_l, N, Q in solver.run(chunk):
+    for acc_v, acc_l, N, Q, acc_r in solver.run(chunk):
         n = acc_v.shape[0]
         skip = min(max(-step0, 0), n)            # drop the run-in samples
         step0 += skip
-        acc_v, acc_l, N, Q = acc_v[skip:], acc_l[skip:], N[skip:], Q[skip:]
+        acc_v, acc_l, N, Q, acc_r = acc_v[skip:], acc_l[skip:], N[skip:], Q[skip:], acc_r[skip:]
         n -= skip
         if bar is not None:
             bar.update(skip)
@@ -353,7 +370,7 @@ def iter_blocks(config: SimulationConfig, block_s: float = 0.1, _solver_out: Opt
             continue
         t = (step0 + 1 + np.arange(n)) * cfg.dt_s
         step0 += n
-        x = np.concatenate([acc_v.T, acc_l.T, N.reshape(n, -1).T, Q.reshape(n, -1).T])
+        x = np.concatenate([acc_v.T, acc_l.T, N.reshape(n, -1).T, Q.reshape(n, -1).T, acc_r.T])
         y, aux = dec.process(x, aux=t[None, :])
         if bar is not None:
             bar.update(n)
@@ -378,4 +395,10 @@ def simulate(config: SimulationConfig) -> SimulationResult:
                             acc_vertical=cat('acc_vertical', 1), acc_lateral=cat('acc_lateral', 1),
                             normal_force=cat('normal_force', 2), lateral_force=cat('lateral_force', 2),
                             mileage_m=cat('mileage_m', 1), static_wheel_loads_N=solver.static_wheel_loads,
-                            wall_time_s=wall, n_segments=solver.n_segments_built)
+                            wall_time_s=wall, n_segments=solver.n_segments_built,
+                            acc_roll=cat('acc_roll', 1), acc_axle_box_vertical=cat('acc_axle_box_vertical', 2))
+
+
+def _axle_box_noise_seed(noise_seed: int) -> int:
+    """Seed of the axle boxes' own measurement noise, derived from the run's ``noise_seed``."""
+    return int(np.random.SeedSequence([int(noise_seed), 1]).generate_state(1)[0])

@@ -401,10 +401,11 @@ def coupled_accel(X, V, t, m, A, F, Nw, Qw, Svec, active, creep):
 
 @nb.njit(cache=True, fastmath=True)
 def zhai_run(X, V, A, Aprev, step0, dt, n_steps, first, m, psi, phi,
-             acc_v, acc_l, Nout, Qout, F, Nw, Qw, Svec, active):
+             acc_v, acc_l, acc_r, Nout, Qout, F, Nw, Qw, Svec, active):
     """Advance the coupled model ``n_steps`` steps in place; record per-step outputs.
 
     acc_v, acc_l : (n_steps, nw) wheelset vertical / lateral accelerations (m/s^2)
+    acc_r : (n_steps, nw) wheelset roll accelerations (rad/s^2, right-handed about x)
     Nout, Qout : (n_steps, nw, 2) wheel-rail normal / lateral forces (N)
     ``step0``: global index of the current state (t = step0 dt); time is computed from the integer
     step index so that results do not depend on how a run is split into calls.
@@ -432,6 +433,7 @@ def zhai_run(X, V, A, Aprev, step0, dt, n_steps, first, m, psi, phi,
         for w in range(nw):
             acc_v[step, w] = A[m.ws_dof[w, 1]]
             acc_l[step, w] = A[m.ws_dof[w, 0]]
+            acc_r[step, w] = A[m.ws_dof[w, 2]] if m.ws_dof[w, 2] >= 0 else 0.0
             Nout[step, w, 0] = Nw[w, 0]
             Nout[step, w, 1] = Nw[w, 1]
             Qout[step, w, 0] = Qw[w, 0]

@@ -43,7 +43,7 @@ __all__ = [
     'VehicleModel', 'available_vehicles', 'load_vehicle', 'parse_vehicle', 'build_vehicle',
     'static_equilibrium', 'static_wheel_loads', 'contact_generalized_forces', 'linearised_rigid_track_system',
     'wheel_kinematics_kernel', 'apply_wheel_forces_kernel', 'suspension_force_kernel',
-    'WS_Y', 'WS_Z', 'WS_ROLL', 'WS_YAW', 'WS_PITCH',
+    'axle_box_half_distances', 'WS_Y', 'WS_Z', 'WS_ROLL', 'WS_YAW', 'WS_PITCH',
 ]
 
 #: Column order of ``VehicleModel.ws_dof``.
@@ -215,6 +215,22 @@ def build_vehicle(params: VehicleParameters) -> VehicleModel:
                         body_names=tuple(b.name for b in params.bodies), wheelsets=tuple(infos),
                         contact=contact, total_mass_kg=total, weight_N=weight,
                         static_wheel_load_N=weight / (2 * len(ws_bodies)), **arrays)
+
+
+def axle_box_half_distances(model: VehicleModel) -> np.ndarray:
+    """Lateral position of each wheelset's axle boxes (where the axle-box accelerometers sit), m.
+
+    The axle boxes carry the primary suspension, so this is the largest ``|lateral_m|`` of the
+    suspension elements whose lower body is the wheelset (1.0 m on the CRH3 and CRH2); a
+    wheelset without such elements uses its contact half-distance. Shape ``(n_wheelsets,)``,
+    leading wheelset first. The vertical acceleration of the left (+y) axle box is then
+    ``a_z + b * roll''`` and of the right one ``a_z - b * roll''`` (REP-103, small rotations).
+    """
+    out = np.empty(model.n_wheelsets)
+    for w, info in enumerate(model.wheelsets):
+        arms = [abs(e.lateral_m) for e in model.parameters.elements if e.lower == info.name]
+        out[w] = max(arms) if arms and max(arms) > 0 else info.contact_half_distance_m
+    return out
 
 
 # ------------------------------------------------------------------------ numba kernels

@@ -57,6 +57,10 @@ def _span_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--wavelength-method", default="eemd", choices=("eemd", "spectral_peak"),
                    help="corrugation: how the wavelength channel is estimated (default eemd; the shipped "
                         "models use spectral_peak)")
+    p.add_argument("--side-channels", action="store_true",
+                   help="add the half difference of the left and right axle boxes' vertical accelerations "
+                        "(reference and measured) as two more channels per wheelset; needs data generated "
+                        "with axle_box_sides: true")
 
 
 def _train_args(p: argparse.ArgumentParser) -> None:
@@ -195,7 +199,8 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
                                 measured_minus_reference=args.measured_minus_reference,
                                 log_amplitude_mps2=args.log_amplitude,
                                 reference_rms_normalise=args.reference_rms_normalise,
-                                gain_normalise=args.gain_normalise, wavelength_method=args.wavelength_method)
+                                gain_normalise=args.gain_normalise, wavelength_method=args.wavelength_method,
+                                side_channels=args.side_channels)
         vehicle = args.vehicle or _vehicles_of(args.data)[0]
         data = build_degree_data(args.data, args.defect, span, vehicles=[vehicle], workers=args.workers,
                                  progress=not args.no_progress,

@@ -11,7 +11,9 @@ def simulate_run(spec: RunSpec) -> RunData:
     """Run the coupled model for ``spec``; axle-box accelerations of every wheelset.
 
     Channels are ``wheelset_<i>/vertical`` and ``wheelset_<i>/lateral`` (m/s^2) at
-    ``spec.sampling_hz``; the reference point is the leading wheelset.
+    ``spec.sampling_hz``, then, with ``spec.axle_box_sides``, ``wheelset_<i>/left/vertical`` and
+    ``wheelset_<i>/right/vertical`` (the two axle boxes); the reference point is the leading
+    wheelset.
     """
     from rail_sim.simulate import SimulationConfig, simulate
 
@@ -26,6 +28,10 @@ def simulate_run(spec: RunSpec) -> RunData:
     accel[0::2] = res.acc_vertical
     accel[1::2] = res.acc_lateral
     channels = tuple(f'wheelset_{w + 1}/{d}' for w in range(nw) for d in ('vertical', 'lateral'))
+    if spec.axle_box_sides:
+        sides = res.acc_axle_box_vertical.reshape(2 * nw, -1).astype(np.float32)
+        accel = np.concatenate([accel, sides])
+        channels += tuple(f'wheelset_{w + 1}/{side}/vertical' for w in range(nw) for side in ('left', 'right'))
     mileage = res.mileage_m
     return RunData(accel=accel, channels=channels, sample_rate_hz=float(res.rate_hz),
                    start_mileage_m=float(mileage[0, 0]), speed_mps=cfg.speed_m_s,

@@ -12,6 +12,12 @@ are shared by all defective runs of one (vehicle, PSD, speed, seed) combination.
 
 All seeds derive from the sweep's ``seed`` through ``numpy.random.SeedSequence``, so the
 expansion, and hence the dataset, is reproducible.
+
+``axle_box_sides: true`` also stores the vertical acceleration of each wheelset's left and right
+axle boxes (``wheelset_<i>/left/vertical``, ``wheelset_<i>/right/vertical``, after the usual
+``wheelset_<i>/vertical`` and ``wheelset_<i>/lateral`` channels): one accelerometer per axle
+box, which sees a defect on one rail. The default (false) keeps the sweep's hash and its runs'
+manifest entries as they were.
 """
 from __future__ import annotations
 
@@ -67,11 +73,14 @@ class RunSpec:
     degree_unit: str
     defect: Mapping[str, Any] | None = None
     twin: str | None = None
+    axle_box_sides: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """Return a JSON-serialisable dict."""
         d = asdict(self)
         d['defect'] = dict(self.defect) if self.defect is not None else None
+        if not self.axle_box_sides:
+            del d['axle_box_sides']   # the manifest entries of a sweep without them stay as they were
         return d
 
     @staticmethod
@@ -99,6 +108,7 @@ class SweepConfig:
     defect_start_range_m: tuple[float, float] | None = None
     noise_percent: float = 0.0
     healthy_twins: bool = True
+    axle_box_sides: bool = False
     defects: Mapping[str, Mapping[str, Any]] = field(
         default_factory=lambda: {k: dict(v) for k, v in _DEFAULT_DEFECTS.items()})
 
@@ -117,7 +127,7 @@ class SweepConfig:
     def from_mapping(m: Mapping[str, Any]) -> 'SweepConfig':
         """Build from a parsed SWEEP.yaml; errors name the field and the allowed values."""
         allowed = {'name', 'seed', 'vehicles', 'psds', 'speeds_kmh', 'seeds_per_speed',
-                   'sampling_hz', 'track', 'noise', 'healthy_twins', 'defects'}
+                   'sampling_hz', 'track', 'noise', 'healthy_twins', 'axle_box_sides', 'defects'}
         unknown = sorted(set(m) - allowed)
         if unknown:
             raise ValueError(f'sweep: unknown field(s) {unknown}; allowed: {sorted(allowed)}')
@@ -172,6 +182,10 @@ class SweepConfig:
                                  f'{kw["noise_percent"]}')
         if 'healthy_twins' in m:
             kw['healthy_twins'] = bool(m['healthy_twins'])
+        if 'axle_box_sides' in m:
+            if not isinstance(m['axle_box_sides'], bool):
+                raise ValueError(f"axle_box_sides: must be true or false, got {m['axle_box_sides']!r}")
+            kw['axle_box_sides'] = m['axle_box_sides']
         if 'defects' in m:
             defects = dict(m['defects'])
             for k in defects:
@@ -198,6 +212,8 @@ class SweepConfig:
         """Return a JSON-serialisable dict (stored in the dataset manifest)."""
         d = asdict(self)
         d['defects'] = {k: dict(v) for k, v in self.defects.items()}
+        if not self.axle_box_sides:
+            del d['axle_box_sides']        # the hash of a sweep without them stays what it was
         if self.defect_start_range_m is None:
             del d['defect_start_range_m']  # the hash of a sweep with one start stays what it was
         else:
@@ -325,19 +341,20 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
                                   sampling_hz=cfg.sampling_hz,
                                   noise_percent=cfg.noise_percent)
                     twin_id = None
+                    sides = dict(axle_box_sides=True) if cfg.axle_box_sides else {}
                     if cfg.healthy_twins:
                         twin_id = _run_id({**common, 'defect': None})
                         runs.append(RunSpec(
                             run_id=twin_id, label='normal', degree=None,
                             degree_unit='', noise_seed=int(noise_seeds[0].generate_state(1)[0]),
-                            **common))
+                            **common, **sides))
                     for j, (label, degree, unit, defect) in enumerate(levels):
                         if starts is not None:
                             defect = {**defect, 'start_m': round(RUN_START_M + float(starts[j]), 3)}
                         runs.append(RunSpec(
                             run_id=_run_id({**common, 'defect': defect}), label=label,
                             degree=degree, degree_unit=unit, defect=defect, twin=twin_id,
-                            noise_seed=int(noise_seeds[j + 1].generate_state(1)[0]), **common))
+                            noise_seed=int(noise_seeds[j + 1].generate_state(1)[0]), **common, **sides))
     return runs
 
 
