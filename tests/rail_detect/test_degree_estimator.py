@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import hashlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -318,3 +319,84 @@ def test_a_model_trained_on_exact_starts_reads_once_whatever_the_shifts(tiny_dat
     out, _, _, _ = model_dir
     est = DegreeEstimator.from_directory(out, start_shifts_m=[-0.5, 0.0, 0.5])
     assert {est.shifts_of(m) for m in est.models} == {(0.0,)}
+
+
+SIDES = {**TINY, "name": "degree_sides_est", "speeds_kmh": [300], "axle_box_sides": True,
+         "defects": {"fastener_looseness": {"count": [3], "rail": ["left"]}}}
+SIDE_SPAN = DegreeSpanConfig(span_length_m=8.0, span_before_m=1.0, samples=512, noise_percent=0.0, side_channels=True)
+
+
+def _sided_blocks(run, chunk: int, vehicle_type: str) -> list[AccelerationBlock]:
+    """The stream of a run with one sensor per axle box: left / right vertical from the dataset's
+    axle-box channels; both boxes' lateral is the wheelset's (a rigid wheelset, no noise)."""
+    nw = len(run.wheelset_offsets_m)
+    rows = []
+    for w in range(nw):
+        lat = run.accel[2 * w + 1]
+        rows += [run.accel[2 * nw + 2 * w], lat, run.accel[2 * nw + 2 * w + 1], lat]
+    names = tuple(f"wheelset_{w}/{s}/{d}" for w in range(1, nw + 1) for s in ("left", "right")
+                  for d in ("vertical", "lateral"))
+    out = []
+    for k, i in enumerate(range(0, run.accel.shape[1], chunk)):
+        out.append(AccelerationBlock(
+            data=np.stack(rows)[:, i:i + chunk], channels=names, sample_rate_hz=run.sample_rate_hz,
+            mileage_m=run.start_mileage_m + run.speed_mps * i / run.sample_rate_hz, speed_mps=run.speed_mps,
+            wheelset_offsets_m=run.wheelset_offsets_m, sequence=k, vehicle_type=vehicle_type))
+    return out
+
+
+def test_a_side_channel_model_reads_a_stream_with_a_sensor_per_axle_box_as_it_was_trained(tmp_path_factory):
+    """The node's path from sided blocks and a sided reference gives the training input; a stream
+    with one sensor per wheelset falls back to the model without side channels, and a side model
+    alone refuses it, naming what is missing."""
+    from rail_detect.degree_estimator import has_axle_box_sides, wheelset_records_of
+    from rail_features.reference import TrackReference
+
+    root = tmp_path_factory.mktemp("sides") / "ds"
+    generate(SweepConfig.from_mapping(SIDES), root, workers=1, progress=False, shard_size=4)
+    d7 = build_degree_data(root, "fastener_looseness", SIDE_SPAN, progress=False)
+    d5 = build_degree_data(root, "fastener_looseness", replace(SIDE_SPAN, side_channels=False), progress=False)
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    out = tmp_path_factory.mktemp("side_models")
+    torch.manual_seed(0)
+    m7 = build_model("proposed", "fastener_looseness", 4, st, in_channels=7).eval()
+    save_torch_model(out / "stage2_fastener_looseness_CRH3_sides.pt", m7, stage2_metadata(m7, d7, "CRH3", {}, st))
+    m5 = build_model("proposed", "fastener_looseness", 4, st).eval()
+    save_torch_model(out / "stage2_fastener_looseness_CRH3.pt", m5, stage2_metadata(m5, d5, "CRH3", {}, st))
+    est = DegreeEstimator.from_directory(out)
+    assert est.select("fastener_looseness", "CRH3", axle_box_sides=True)[0].path.name.endswith("_sides.pt")
+    assert est.select("fastener_looseness", "CRH3")[0].path.name == "stage2_fastener_looseness_CRH3.pt"
+
+    with Dataset(root) as ds:
+        i = next(k for k, s in enumerate(ds.specs) if s.label == "fastener_looseness")
+        run, spec, twin = ds[i], ds.specs[i], ds[ds.twin_of(i)]
+    start = spec.defect["start_m"]
+    blocks = _sided_blocks(run, 250, "CRH3")
+    plain = _blocks(replace(run, accel=run.accel[:8], channels=run.channels[:8]), 250, "CRH3")   # one per wheelset
+    assert has_axle_box_sides(blocks[0].channels) and not has_axle_box_sides(plain[0].channels)
+    # the reference as the training path cuts it from the twin: vertical, lateral, side half-difference
+    half = 0.5 * (twin.accel[8::2].astype(float) - twin.accel[9::2])
+    rows = np.stack([twin.accel[0:8:2], twin.accel[1:8:2], half], axis=1).reshape(12, -1)
+    from rail_detect.degree_data import wheelset_span_records
+    ref3 = wheelset_span_records(rows, twin.sample_rate_hz, twin.speed_mps, twin.start_mileage_m,
+                                 twin.wheelset_offsets_m, start - 1.0, 8.0)
+    x, chosen, stage, _ = est.input_of("fastener_looseness", start, blocks, ref3, reference_speed_mps=twin.speed_mps)
+    assert chosen.path.name.endswith("_sides.pt") and x.shape == (4, 7, 512)
+    j = int(np.flatnonzero(d7.run_id == spec.run_id)[0])
+    scale = np.abs(d7.X[j]).max()
+    np.testing.assert_allclose(x, d7.X[j], atol=1e-5 * scale)
+    # a reference recorded with a sensor per axle box serves it too
+    ref = TrackReference.from_blocks(_sided_blocks(twin, 250, "CRH3"))
+    assert ref.has_side_difference
+    e = est.estimate("fastener_looseness", start, blocks, ref, reference_speed_mps=twin.speed_mps)
+    assert e.model_version.startswith("stage2_fastener_looseness_CRH3_sides@") and e.stage == "resnet"
+    # the same stream read by a model without side channels: the mean of the two boxes is the wheelset
+    rec = wheelset_records_of(np.concatenate([b.data for b in blocks], axis=1), blocks[0].channels, 4, False)
+    np.testing.assert_allclose(rec[0::2], run.accel[0:8:2], atol=1e-5 * np.abs(run.accel).max())
+    plain_est = DegreeEstimator([out / "stage2_fastener_looseness_CRH3.pt"])
+    x5, *_ = plain_est.input_of("fastener_looseness", start, blocks, ref3[:, :2], reference_speed_mps=twin.speed_mps)
+    np.testing.assert_allclose(x5, d5.X[j], atol=1e-5 * scale)
+    side_only = DegreeEstimator([out / "stage2_fastener_looseness_CRH3_sides.pt"])
+    with pytest.raises(ValueError, match="read the axle boxes' side channels; the stream has one sensor per wheelset"):
+        side_only.estimate("fastener_looseness", start, plain, ref,
+                           reference_speed_mps=twin.speed_mps)

@@ -67,6 +67,38 @@ def test_reference_from_blocks_maps_each_wheelset_to_track_mileage():
     assert not ref.covers(5, 500.0, 510.0)
 
 
+def test_a_reference_run_with_a_sensor_per_axle_box_holds_the_side_difference_too():
+    """Sided channels: the track signals are the two boxes' mean, and the reference also keeps
+    (left - right) / 2 of the vertical, which a one-sensor-per-wheelset reference cannot give."""
+    plain = _run_blocks()
+    rng = np.random.default_rng(8)
+    sided_names = tuple(f'wheelset_{w}/{s}/{d}' for w in (1, 2) for s in ('left', 'right')
+                        for d in ('vertical', 'lateral'))
+    sided = []
+    for b in plain:
+        half = rng.standard_normal((2, b.samples)).astype(np.float32)   # per wheelset
+        rows = []
+        for w in range(2):
+            v, lat = b.data[2 * w], b.data[2 * w + 1]
+            rows += [v + half[w], lat, v - half[w], lat]
+        sided.append(AccelerationBlock(data=np.stack(rows), channels=sided_names, sample_rate_hz=FS,
+                                       mileage_m=b.mileage_m, speed_mps=SPEED, wheelset_offsets_m=OFFSETS,
+                                       sequence=b.sequence, stamp_ns=b.stamp_ns))
+    ref, ref_plain = TrackReference.from_blocks(sided), TrackReference.from_blocks(plain)
+    assert ref.has_side_difference and not ref_plain.has_side_difference
+    for got, want in zip(ref.signals(1, 510.0, 512.0), ref_plain.signals(1, 510.0, 512.0)):
+        np.testing.assert_allclose(got, want, atol=1e-6)
+    d = ref.side_difference(1, 510.0, 512.0)
+    i0 = round(13.0 / (SPEED / FS))
+    whole = np.concatenate([np.asarray(b.data, float) for b in sided], axis=1)
+    np.testing.assert_allclose(d, 0.5 * (whole[4, i0:i0 + d.size] - whole[6, i0:i0 + d.size]))
+    with pytest.raises(ValueError, match='one sensor per axle box'):
+        ref_plain.side_difference(1, 510.0, 512.0)
+    arrays = TrackReference.from_arrays(np.arange(100) * 0.01, [np.ones(100)] * 2, [np.zeros(100)] * 2, FS,
+                                        side_difference=[np.full(100, 0.5)] * 2)
+    assert arrays.has_side_difference and np.all(arrays.side_difference(0, 0.1, 0.5) == 0.5)
+
+
 def test_reference_from_an_mcap_bag_equals_the_blocks(tmp_path):
     blocks = _run_blocks()
     bag = tmp_path / 'reference_bag'

@@ -141,7 +141,12 @@ def test_axle_box_noise_is_drawn_apart_so_the_other_channels_keep_their_noise():
     noisy, clean = simulate(cfg), simulate(replace(cfg, noise_percent=0.0))
     expect = WhiteNoise(5.0, 11).process(np.concatenate([clean.acc_vertical, clean.acc_lateral]))
     np.testing.assert_array_equal(np.concatenate([noisy.acc_vertical, noisy.acc_lateral]), expect)
-    d = noisy.acc_axle_box_vertical - clean.acc_axle_box_vertical
-    rms = np.sqrt((clean.acc_axle_box_vertical ** 2).mean(axis=-1))
-    assert np.all(np.abs(np.sqrt((d ** 2).mean(axis=-1)) / rms - 0.05) < 0.01)   # 5 % of each box's RMS
+    for name in ('acc_axle_box_vertical', 'acc_axle_box_lateral'):
+        d = getattr(noisy, name) - getattr(clean, name)
+        rms = np.sqrt((getattr(clean, name) ** 2).mean(axis=-1))
+        # 5 % of each box's causal running RMS: over this short run 3.4-5.8 %, as the centre channels
+        assert np.all(np.abs(np.sqrt((d ** 2).mean(axis=-1)) / rms - 0.05) < 0.02)
+    # both boxes of a wheelset move laterally with its centre; only their noise differs
+    np.testing.assert_array_equal(clean.acc_axle_box_lateral, np.repeat(clean.acc_lateral[:, None], 2, axis=1))
+    assert not np.array_equal(noisy.acc_axle_box_lateral[:, 0], noisy.acc_axle_box_lateral[:, 1])
     np.testing.assert_array_equal(noisy.acc_roll, clean.acc_roll)                # the roll itself is not a sensor

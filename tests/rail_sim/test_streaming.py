@@ -50,3 +50,29 @@ def test_a_track_shorter_than_the_vehicle_is_refused(scenario):
                             'track': {**SCENARIO['track'], 'length_m': 20}})
     with pytest.raises(ValueError, match='too short'):
         simulation_config(short)
+
+
+def test_one_sensor_per_axle_box_streams_left_and_right_channels_of_the_same_run(scenario):
+    """``axle_box_sides``: four channels per wheelset, each the axle box's own reading of the same
+    run; the features' track signal (the mean of the two boxes) is the wheelset's."""
+    from dataclasses import replace
+
+    from rail_sim.streaming import stream_channels
+
+    quiet = replace(scenario, noise_white_percent=0.0)
+    sided = [b.block for b in stream_scenario(replace(quiet, axle_box_sides=True), chunk_s=0.1)]
+    plain = [b.block for b in stream_scenario(quiet, chunk_s=0.1)]
+    assert sided[0].channels == stream_channels(4, True)
+    assert sided[0].channels[:4] == ('wheelset_1/left/vertical', 'wheelset_1/left/lateral',
+                                     'wheelset_1/right/vertical', 'wheelset_1/right/lateral')
+    assert [b.mileage_m for b in sided] == [b.mileage_m for b in plain]
+    x = np.concatenate([b.data for b in sided], axis=1).astype(float).reshape(4, 2, 2, -1)
+    y = np.concatenate([b.data for b in plain], axis=1).astype(float).reshape(4, 2, -1)
+    scale = np.abs(y).max()
+    np.testing.assert_allclose(x.mean(axis=1), y, atol=1e-6 * scale)
+    np.testing.assert_array_equal(x[:, 0, 1], x[:, 1, 1])           # no noise: the boxes move together laterally
+    assert np.abs(x[:, 0, 0] - x[:, 1, 0]).max() > 1e-3 * scale     # the roll parts them vertically
+    with pytest.raises(ValueError, match='axle_box_sides'):
+        parse_scenario({**SCENARIO, 'axle_box_sides': 'yes'})
+    assert parse_scenario({**SCENARIO, 'axle_box_sides': True}).to_mapping()['axle_box_sides'] is True
+    assert 'axle_box_sides' not in scenario.to_mapping()

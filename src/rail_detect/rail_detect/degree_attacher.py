@@ -91,7 +91,7 @@ class DegreeAttacher:
             return self._with_degree(report, known)
         try:
             start = self.defect_start_m(report)
-            span = self.estimator.span_of(report.defect_type, start, report.vehicle_type)
+            span = self.estimator.span_of(report.defect_type, start, report.vehicle_type, self._axle_box_sides())
         except ValueError as exc:  # no model for this defect type
             self.last_error = str(exc)
             return report
@@ -103,11 +103,17 @@ class DegreeAttacher:
                 return done
         return report
 
+    def _axle_box_sides(self) -> bool:
+        """The buffered stream has one sensor per axle box (False before the first block)."""
+        from .degree_estimator import has_axle_box_sides
+
+        return bool(self.blocks) and has_axle_box_sides(self.blocks[-1].channels)
+
     def defect_start_m(self, report: Defect) -> float:
         """Defect start the degree model is given for a report, m (see "Where the defect starts")."""
         start = float(report.mileage_start_m)
         if report.defect_type in WINDOWED_TYPES and \
-                self.estimator.start_jitter_of(report.defect_type, report.vehicle_type) > 0:
+                self.estimator.start_jitter_of(report.defect_type, report.vehicle_type, self._axle_box_sides()) > 0:
             start += 0.5 * self.window_length_m
         return start
 

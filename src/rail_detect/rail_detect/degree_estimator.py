@@ -39,7 +39,7 @@ from .degree_input import build_degree_input
 from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_model
 
 __all__ = ["DEFAULT_START_SHIFTS_M", "DegreeEstimate", "DegreeModel", "DegreeEstimator", "concatenate_blocks",
-           "default_model_dir", "shift_samples"]
+           "default_model_dir", "has_axle_box_sides", "shift_samples", "wheelset_records_of"]
 
 #: Start shifts (m) whose readings are averaged by default, per degree key, for models trained
 #: for an uncertain start: none, every model reads its span once. Five reads within +-0.5 m
@@ -155,6 +155,58 @@ def concatenate_blocks(blocks: Sequence[Any]) -> tuple[np.ndarray, tuple[str, ..
     return data, tuple(b0.channels), fs, float(b0.mileage_m), speed, np.asarray(b0.wheelset_offsets_m, float)
 
 
+def has_axle_box_sides(channels: Sequence[str]) -> bool:
+    """True when channel names are one sensor per axle box (``wheelset_<i>/<left|right>/...``)."""
+    return any(c.split("/")[1:2] in (["left"], ["right"]) for c in channels)
+
+
+def wheelset_records_of(data: np.ndarray, channels: Sequence[str], n_wheelsets: int, side_channels: bool,
+                        model_name: str = "the model") -> np.ndarray:
+    """Rows of a stream record as stage 2 reads them, per wheelset in order.
+
+    Parameters
+    ----------
+    data : ndarray, shape (C, n)
+        The blocks' data, m/s^2.
+    channels : sequence of str
+        Its channel names: ``wheelset_<i>/vertical, wheelset_<i>/lateral`` (one sensor per
+        wheelset), or ``wheelset_<i>/<left|right>/<vertical|lateral>`` (one per axle box, left
+        first, vertical first).
+    n_wheelsets : int
+    side_channels : bool
+        The model reads the side half-difference too.
+
+    Returns
+    -------
+    ndarray, shape (2 * n_wheelsets, n), or (3 * n_wheelsets, n) with ``side_channels``
+        Per wheelset vertical, lateral (the mean of the two axle boxes when sided) and the
+        half difference ``(left - right) / 2`` of the vertical.
+
+    Raises
+    ------
+    ValueError
+        Other channel names, or a side-channel model on a stream with one sensor per wheelset.
+    """
+    nw = int(n_wheelsets)
+    unsided = tuple(f"wheelset_{w}/{d}" for w in range(1, nw + 1) for d in ("vertical", "lateral"))
+    sided = tuple(f"wheelset_{w}/{side}/{d}" for w in range(1, nw + 1)
+                  for side in ("left", "right") for d in ("vertical", "lateral"))
+    channels = tuple(channels)
+    if channels == unsided:
+        if side_channels:
+            raise ValueError(f"{model_name} reads the axle boxes' side channels; the stream has one sensor per "
+                             f"wheelset ({unsided[:2]}...), not one per axle box ({sided[:4]}...)")
+        return np.asarray(data, dtype=np.float64)
+    if channels != sided:
+        raise ValueError(f"block channels must be {unsided} or {sided}; got {channels}")
+    x = np.asarray(data, dtype=np.float64).reshape(nw, 2, 2, -1)   # wheelset, side, direction, sample
+    centre = x.mean(axis=1)                                         # (nw, 2: vertical, lateral, n)
+    rows = [centre[:, 0], centre[:, 1]]
+    if side_channels:
+        rows.append(0.5 * (x[:, 0, 0] - x[:, 1, 0]))
+    return np.stack(rows, axis=1).reshape(len(rows) * nw, -1)
+
+
 def shift_samples(shifts_m: Sequence[float], config: DegreeSpanConfig) -> np.ndarray:
     """Start shifts (m) as whole samples of the span grid of ``config`` (int array)."""
     return np.rint(np.asarray(shifts_m, dtype=float) * config.samples / config.span_length_m).astype(int)
@@ -246,12 +298,27 @@ class DegreeEstimator:
                              f"got {defect!r}")
         return key
 
-    def select(self, defect: str, vehicle_type: str) -> tuple[DegreeModel, str, bool]:
-        """``(model, stage name, vehicle_mismatch)`` for a defect type on a vehicle type."""
+    @staticmethod
+    def reads_axle_box_sides(m: DegreeModel) -> bool:
+        """True for a model whose inputs carry the axle boxes' side channels (``span.side_channels``)."""
+        return bool(m.metadata.extra.get("span", {}).get("side_channels", False))
+
+    def select(self, defect: str, vehicle_type: str, axle_box_sides: bool = False) -> tuple[DegreeModel, str, bool]:
+        """``(model, stage name, vehicle_mismatch)`` for a defect type on a vehicle type.
+
+        ``axle_box_sides``: the stream has one sensor per axle box. Then a model that reads the side
+        channels is preferred over one that does not (within the same stage and vehicle); without
+        sides such models are not used.
+        """
         key = self.defect_key(defect)
         of_type = [m for m in self.models if m.defect == key]
         if not of_type:
             raise ValueError(f"no degree model for defect {key!r}; models: {[m.path.name for m in self.models]}")
+        of_type = [m for m in of_type if axle_box_sides or not self.reads_axle_box_sides(m)]
+        if not of_type:
+            raise ValueError(f"the degree models of {key!r} read the axle boxes' side channels; the stream has "
+                             f"one sensor per wheelset")
+        of_type.sort(key=lambda m: not self.reads_axle_box_sides(m))   # stable: side models first
         for stage, name in ((2, "resnet"), (3, "transfer")):
             for m in of_type:
                 if m.stage == stage and m.metadata.vehicle_type == vehicle_type:
@@ -259,11 +326,12 @@ class DegreeEstimator:
         fallback = [m for m in of_type if m.stage == 2] or of_type
         return fallback[0], ("resnet" if fallback[0].stage == 2 else "transfer"), True
 
-    def span_of(self, defect: str, defect_start_m: float, vehicle_type: str) -> tuple[float, float]:
+    def span_of(self, defect: str, defect_start_m: float, vehicle_type: str,
+                axle_box_sides: bool = False) -> tuple[float, float]:
         """Track ``(start_m, end_m)`` the chosen model's input is built over; the buffer must cover
         it for all wheelsets. For a model trained for an uncertain start (``start_jitter_m`` > 0)
         this is its span with the margins its training inputs were built with (see :meth:`input_of`)."""
-        m, _, _ = self.select(defect, vehicle_type)
+        m, _, _ = self.select(defect, vehicle_type, axle_box_sides)
         build = self.span_config(m).with_margin()
         start = float(defect_start_m) - build.span_before_m
         return start, start + build.span_length_m
@@ -281,9 +349,9 @@ class DegreeEstimator:
                                  f"{m.metadata.span_length_m}")
         return cfg if self.span_before_m is None else replace(cfg, span_before_m=self.span_before_m)
 
-    def start_jitter_of(self, defect: str, vehicle_type: str) -> float:
+    def start_jitter_of(self, defect: str, vehicle_type: str, axle_box_sides: bool = False) -> float:
         """Start uncertainty (m) the chosen model was trained for (its span's ``start_jitter_m``)."""
-        m, _, _ = self.select(defect, vehicle_type)
+        m, _, _ = self.select(defect, vehicle_type, axle_box_sides)
         return float(m.metadata.extra.get("span", {}).get("start_jitter_m", 0.0))
 
     def estimate(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
@@ -384,12 +452,9 @@ class DegreeEstimator:
                      ) -> tuple[np.ndarray, DegreeModel, str, bool, DegreeSpanConfig]:
         """The chosen model's input over its span and margins, transformed as in training."""
         vt = vehicle_type if vehicle_type is not None else str(getattr(blocks[0], "vehicle_type", ""))
-        chosen, stage, mismatch = self.select(defect, vt)
+        chosen, stage, mismatch = self.select(defect, vt, has_axle_box_sides(blocks[0].channels))
         meta = chosen.metadata
         cfg = self.span_config(chosen)
-        if cfg.side_channels:
-            raise ValueError(f"model {chosen.path.name} reads the axle boxes' side channels, which the "
-                             f"AxleBoxAcceleration stream does not carry; use a model without side_channels")
         build = cfg.with_margin()
         span_len = float(build.span_length_m)
         start = float(defect_start_m) - build.span_before_m
@@ -399,9 +464,7 @@ class DegreeEstimator:
         nw = offsets.size
         if nw < nw_model:
             raise ValueError(f"the stream has {nw} wheelsets; model {chosen.path.name} needs {nw_model}")
-        expected = tuple(f"wheelset_{w}/{d}" for w in range(1, nw + 1) for d in ("vertical", "lateral"))
-        if channels != expected:
-            raise ValueError(f"block channels must be {expected}; got {channels}")
+        data = wheelset_records_of(data, channels, nw, cfg.side_channels, chosen.path.name)
         end_needed = start + span_len + offsets[nw_model - 1]
         covered = mil0 + speed * data.shape[1] / fs
         if start + offsets[0] < mil0 - 1e-9 or covered < end_needed - 1e-6:
@@ -410,7 +473,8 @@ class DegreeEstimator:
         model_fs = float(meta.sampling_rate_hz)
         meas, fs_used = decimate_record(data, fs, model_fs)
         rec = wheelset_span_records(meas, fs_used, speed, mil0, offsets, start, span_len)[:nw_model]
-        ref, v_ref = self._reference(reference, reference_speed_mps, start, span_len, fs, model_fs, nw_model)
+        ref, v_ref = self._reference(reference, reference_speed_mps, start, span_len, fs, model_fs, nw_model,
+                                     cfg.side_channels)
         lam: Any = None
         if chosen.defect == "corrugation":
             if wavelength_m is not None:
@@ -470,9 +534,15 @@ class DegreeEstimator:
 
     @staticmethod
     def _reference(reference: Any, reference_speed_mps: float | None, start: float, span_len: float,
-                   fs: float, model_fs: float, nw: int) -> tuple[np.ndarray, float]:
+                   fs: float, model_fs: float, nw: int, sides: bool = False) -> tuple[np.ndarray, float]:
+        c = 3 if sides else 2
         if hasattr(reference, "signals") and hasattr(reference, "fs_hz"):
-            segs = [np.vstack(reference.signals(w, start, start + span_len)) for w in range(nw)]
+            if sides and not getattr(reference, "has_side_difference", False):
+                raise ValueError("the model reads the axle boxes' side channels; the reference has none (build it "
+                                 "from a reference run with one sensor per axle box)")
+            segs = [np.vstack(reference.signals(w, start, start + span_len)
+                              + ((reference.side_difference(w, start, start + span_len),) if sides else ()))
+                    for w in range(nw)]
             n = min(s.shape[1] for s in segs)
             if n < 2:
                 raise ValueError(f"the reference does not cover the span {start:.2f}..{start + span_len:.2f} m")
@@ -481,8 +551,10 @@ class DegreeEstimator:
             v_ref = reference_speed_mps or span_len * ref_fs / n
         else:
             ref = np.asarray(reference, dtype=np.float64)
-            if ref.ndim != 3 or ref.shape[0] < nw or ref.shape[1] != 2:
-                raise ValueError(f"reference must have shape (n_wheelsets>={nw}, 2, n_samples); got {ref.shape}")
+            if ref.ndim != 3 or ref.shape[0] < nw or ref.shape[1] != c:
+                raise ValueError(f"reference must have shape (n_wheelsets>={nw}, {c}, n_samples)"
+                                 + (" (vertical, lateral, side half-difference)" if sides else "")
+                                 + f"; got {ref.shape}")
             if reference_speed_mps is None:
                 raise ValueError("reference_speed_mps is required with a reference array")
             ref, ref_fs, v_ref = ref[:nw], fs, float(reference_speed_mps)

@@ -36,6 +36,7 @@ import torch
 from torch import nn
 
 from .degree_classes import degree_classes
+from .degree_input import N_DEGREE_CHANNELS
 from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, held_out_split, runs_of
 from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels
 from .ensemble import SeedEnsemble, ensemble_members
@@ -181,18 +182,21 @@ def classification_metrics(y_true: Any, y_pred: Any, num_classes: int) -> dict[s
     }
 
 
-def build_model(architecture: str, defect: str, n_wheelsets: int, settings: DegreeTrainSettings) -> nn.Module:
-    """An untrained network of one Table-13 architecture for one defect type."""
+def build_model(architecture: str, defect: str, n_wheelsets: int, settings: DegreeTrainSettings,
+                in_channels: int = N_DEGREE_CHANNELS) -> nn.Module:
+    """An untrained network of one Table-13 architecture for one defect type (``in_channels`` per
+    wheelset: 5, or 7 with the axle boxes' side channels)."""
     n_cls = degree_classes(defect).num_classes
     if architecture == "proposed":
-        return MultiWheelsetResNet1d(n_cls, n_wheelsets=n_wheelsets, **settings.model_kwargs())
+        return MultiWheelsetResNet1d(n_cls, n_wheelsets=n_wheelsets, in_channels=in_channels,
+                                     **settings.model_kwargs())
     if architecture not in ARCHITECTURES:
         raise ValueError(f"architecture must be one of {list(ARCHITECTURES)}; got {architecture!r}")
     kw = settings.model_kwargs()
     if architecture in ("rnn", "lstm"):
         kw = dict(hidden=4 * settings.width, num_layers=len(settings.layers), fc_dims=tuple(settings.fc_dims),
                   dropout=settings.dropout, feature_activation=settings.feature_activation)
-    return make_baseline(architecture, n_cls, n_wheelsets=n_wheelsets, **kw)
+    return make_baseline(architecture, n_cls, n_wheelsets=n_wheelsets, in_channels=in_channels, **kw)
 
 
 def _inputs(data: DegreeData, n_wheelsets: int) -> np.ndarray:
@@ -225,7 +229,7 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
     nw = train.X.shape[1] if n_wheelsets is None else int(n_wheelsets)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(st.seed)
-        model = build_model(architecture, train.defect, nw, st)
+        model = build_model(architecture, train.defect, nw, st, in_channels=train.X.shape[2])
     if inits[0] is not None:
         cfg = getattr(model, "config", None)
         if type(inits[0]) is not type(model) or getattr(inits[0], "config", None) != cfg:

@@ -18,6 +18,10 @@ Sources:
 * :func:`reference_from_simulation`: the healthy twin of a rail_sim scenario (same vehicle,
   speed, irregularity and measurement-noise level, no defects), for tests and the demo.
 
+A reference built from one sensor per axle box (``wheelset_<i>/<left|right>/...`` channels) also
+holds the half difference of the left and right vertical accelerations per wheelset
+(:meth:`TrackReference.side_difference`), the normal condition of stage 2's side channels.
+
 Wheelsets are matched by position in the stream's channel layout (wheelset 1 of the reference
 is the reference of wheelset 1 of the stream), so the reference run must use the same vehicle
 layout. Blocks of a reference run that are inconsistent (NaN, channel change, sequence gap)
@@ -46,7 +50,8 @@ class TrackReference:
     Parameters
     ----------
     mileage_reference : MileageReference
-        Two channels per wheelset, ``[vertical, lateral]`` (m/s^2).
+        Two channels per wheelset, ``[vertical, lateral]`` (m/s^2), or three with the axle
+        boxes' side half-difference ``(left - right) / 2`` of the vertical third.
     fs_hz : float
         Sample rate of the reference, Hz (must equal the stream's for fea2).
     wheelsets : sequence of int, optional
@@ -87,6 +92,26 @@ class TrackReference:
         seg = self.mileage_reference.segment(wheelset, start_m, end_m)
         return seg[0], seg[1]
 
+    @property
+    def has_side_difference(self) -> bool:
+        """True when the reference holds the axle boxes' side half-difference (sided source)."""
+        ref = self.mileage_reference
+        return all(ref.n_channels(w) >= 3 for w in range(ref.n_wheelsets))
+
+    def side_difference(self, wheelset: int, start_m: float, end_m: float) -> np.ndarray:
+        """Reference ``(left - right) / 2`` of the axle boxes' vertical accelerations over
+        ``[start_m, end_m)``, m/s^2.
+
+        Raises
+        ------
+        ValueError
+            The reference was built from one sensor per wheelset (no sides).
+        """
+        if not self.has_side_difference:
+            raise ValueError('reference: built from one sensor per wheelset; the side difference needs a '
+                             'reference run with one sensor per axle box (wheelset_<i>/<left|right>/vertical)')
+        return self.mileage_reference.segment(wheelset, start_m, end_m)[2]
+
     def direction_features(self, wheelset: int, start_m: float, end_m: float,
                            config: SupportConfig) -> tuple[DirectionFeatures, DirectionFeatures]:
         """Band power and T1..T12 of the reference over the span (cached per span and config)."""
@@ -125,16 +150,21 @@ class TrackReference:
     @classmethod
     def from_arrays(cls, track_mileage_m: Any, vertical: Sequence[np.ndarray],
                     lateral: Sequence[np.ndarray], fs_hz: float,
-                    wheelsets: Sequence[int] | None = None) -> 'TrackReference':
-        """From arrays: per wheelset vertical and lateral (n_samples,) against mileage (m).
+                    wheelsets: Sequence[int] | None = None,
+                    side_difference: Sequence[np.ndarray] | None = None) -> 'TrackReference':
+        """From arrays: per wheelset vertical and lateral (n_samples,) against mileage (m), and
+        optionally the axle boxes' side half-difference (n_samples,) per wheelset.
 
         ``track_mileage_m`` is one non-decreasing array shared by all wheelsets or one per
         wheelset, as in :class:`~rail_features.windows.MileageReference`.
         """
         if len(vertical) != len(lateral):
             raise ValueError(f'vertical has {len(vertical)} wheelsets, lateral {len(lateral)}')
-        data = [np.vstack([np.asarray(v, dtype=np.float64), np.asarray(lat, dtype=np.float64)])
-                for v, lat in zip(vertical, lateral)]
+        if side_difference is not None and len(side_difference) != len(vertical):
+            raise ValueError(f'side_difference has {len(side_difference)} wheelsets, vertical {len(vertical)}')
+        sides = side_difference if side_difference is not None else [None] * len(vertical)
+        data = [np.vstack([np.asarray(c, dtype=np.float64) for c in (v, lat, d) if c is not None])
+                for v, lat, d in zip(vertical, lateral, sides)]
         return cls(MileageReference(track_mileage_m, data), fs_hz, wheelsets)
 
     @classmethod
@@ -176,9 +206,16 @@ class TrackReference:
                 fs = float(block.sample_rate_hz)
             x = checker._track_signals(block)
             ref = block.mileage_m + block.speed_mps * np.arange(block.samples) / fs
-            for pos, ws in enumerate(checker.layout.wheelsets):
+            lay = checker.layout
+            sided = all(len(v) == 2 for v in lay.vertical)
+            for pos, ws in enumerate(lay.wheelsets):
                 mil[pos].append(ref - float(block.wheelset_offsets_m[ws - 1]))
-                sig[pos].append(x[2 * pos:2 * pos + 2])
+                rows = x[2 * pos:2 * pos + 2]
+                if sided:   # vertical rows are (left, right): add their half difference
+                    left, right = lay.vertical[pos]
+                    half = 0.5 * (np.asarray(block.data[left], float) - np.asarray(block.data[right], float))
+                    rows = np.vstack([rows, half])
+                sig[pos].append(rows)
         if fs is None:
             raise ValueError(f'reference run: no usable block ({skipped} skipped)')
         mils = [np.maximum.accumulate(np.concatenate(m)) for m in mil]

@@ -633,6 +633,11 @@ class MileageReference:
         """Number of wheelsets."""
         return len(self._data)
 
+    def n_channels(self, wheelset: int) -> int:
+        """Number of channels of ``wheelset``'s reference."""
+        self._check_wheelset(wheelset)
+        return int(self._data[wheelset].shape[0])
+
     def coverage_m(self, wheelset: int) -> tuple[float, float]:
         """First and last track mileage of the reference for ``wheelset``, m."""
         self._check_wheelset(wheelset)

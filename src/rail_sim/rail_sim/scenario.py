@@ -14,6 +14,7 @@ A scenario (YAML)::
       start_mileage_m: 123400     # mileage of the track start (reports show K123+400)
       irregularity: {psd: chinese_hsr, seed: 7}   # chinese_hsr | german_low_disturbance | none
     noise: {white_percent: 3}
+    axle_box_sides: false         # true: one sensor per axle box (left / right channels)
     defects:
       - {type: rail_corrugation, start_m: 400, length_m: 50, wavelength_m: 0.13, depth_mm: 0.08, rail: both}
       - {type: wheel_flat, wheelset: 2, side: left, length_mm: 60, depth_mm: 0.08}
@@ -35,7 +36,7 @@ TRACK_TYPES = ('crts2_slab',)
 PSDS = ('chinese_hsr', 'german_low_disturbance', 'none')
 SAMPLING_RATES_HZ = (10_000.0, 5_000.0, 2_500.0)
 _TOP_KEYS = ('name', 'vehicle', 'speed_kmh', 'sampling_hz', 'seed', 'track', 'noise',
-             'defects', 'description', 'vehicle_id')
+             'defects', 'description', 'vehicle_id', 'axle_box_sides')
 _TRACK_KEYS = ('type', 'length_m', 'start_mileage_m', 'irregularity')
 _IRR_KEYS = ('psd', 'seed', 'wavelength_band_m')
 
@@ -72,6 +73,7 @@ class Scenario:
     vehicle_id: str = ''
     description: str = ''
     source: str = ''
+    axle_box_sides: bool = False
 
     @property
     def speed_mps(self) -> float:
@@ -104,7 +106,8 @@ class Scenario:
                 'track': {'type': self.track_type, 'length_m': self.length_m,
                           'start_mileage_m': self.start_mileage_m, 'irregularity': irr},
                 'noise': {'white_percent': self.noise_white_percent},
-                'defects': [dict(d) for d in self.defect_specs]}
+                'defects': [dict(d) for d in self.defect_specs],
+                **({'axle_box_sides': True} if self.axle_box_sides else {})}
 
 
 def _fail(where: str, value: Any, allowed: str) -> ScenarioError:
@@ -221,12 +224,15 @@ def parse_scenario(data: Mapping[str, Any], source: str = '') -> Scenario:
                                     f'must lie on the track [0, {length_m}] m')
         defects.append(defect)
         specs.append(dict(d))
+    sides = m.get('axle_box_sides', False)
+    if not isinstance(sides, bool):
+        raise _fail('axle_box_sides', sides, 'allowed: true (one sensor per axle box), false (one per wheelset)')
     return Scenario(name=name, vehicle=vehicle, speed_kmh=speed_kmh, length_m=length_m,
                     start_mileage_m=start_mileage_m, sampling_hz=sampling_hz, seed=seed,
                     track_type=track_type, irregularity=irregularity,
                     noise_white_percent=noise_pct, defects=tuple(defects),
                     defect_specs=tuple(specs), vehicle_id=str(m.get('vehicle_id', '')),
-                    description=str(m.get('description', '')), source=source)
+                    description=str(m.get('description', '')), source=source, axle_box_sides=sides)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -16,8 +16,14 @@ Outputs (REP-103; forces in N, accelerations in m/s^2, mileage in m):
 * ``acc_axle_box_vertical`` (nw, 2, ns): vertical acceleration of the left (0) and right (1) axle
   boxes, ``acc_vertical +/- b * acc_roll`` at the primary springs' lateral position ``b``
   (:func:`rail_sim.vehicle.axle_box_half_distances`), m/s^2: what one accelerometer per axle box
-  reads. Measurement noise is drawn for each axle box on its own (its own running RMS, from a
-  stream derived from ``noise_seed``), so the other outputs keep their draws.
+  reads;
+* ``acc_axle_box_lateral`` (nw, 2, ns): lateral acceleration of the left and right axle boxes, m/s^2.
+  The boxes sit on the axle's centre line, so on a rigid wheelset both move laterally as its centre
+  does (``acc_lateral``); they differ only in their measurement noise.
+
+Measurement noise of the axle boxes is drawn for each box and direction on its own (its own
+running RMS, from a stream derived from ``noise_seed``), so ``acc_vertical`` and ``acc_lateral``
+keep their draws.
 
 Signals are computed at the integration rate 1/dt and decimated with the anti-alias FIR of
 :class:`rail_sim.signal_out.Decimator` to ``rate_hz``. :func:`simulate` is exactly the concatenation
@@ -149,6 +155,7 @@ class SimulationBlock:
     mileage_m: np.ndarray
     acc_roll: np.ndarray
     acc_axle_box_vertical: np.ndarray
+    acc_axle_box_lateral: np.ndarray
 
 
 @dataclass
@@ -168,6 +175,7 @@ class SimulationResult:
     n_segments: int
     acc_roll: np.ndarray
     acc_axle_box_vertical: np.ndarray
+    acc_axle_box_lateral: np.ndarray
 
     @property
     def n_wheelsets(self) -> int:
@@ -346,17 +354,18 @@ def iter_blocks(config: SimulationConfig, block_s: float = 0.1, _solver_out: Opt
         N = y[2 * nw:4 * nw].reshape(nw, 2, n)
         Q = y[4 * nw:6 * nw].reshape(nw, 2, n)
         roll = y[6 * nw:7 * nw]
-        sides = av[:, None, :] + arm * roll[:, None, :]
+        boxes = np.stack([av[:, None, :] + arm * roll[:, None, :], np.repeat(al[:, None, :], 2, axis=1)])
         t = aux[0]
         if noise is not None:
             acc = noise.process(np.concatenate([av, al]))
             av, al = acc[:nw], acc[nw:]
-            sides = side_noise.process(sides)
+            boxes = side_noise.process(boxes)
         mil = cfg.start_m + cfg.speed_m_s * t[None, :] - offs[:, None]
         return SimulationBlock(time_s=t, acc_vertical=np.ascontiguousarray(av), acc_lateral=np.ascontiguousarray(al),
                                normal_force=np.ascontiguousarray(N), lateral_force=np.ascontiguousarray(Q),
                                mileage_m=mil, acc_roll=np.ascontiguousarray(roll),
-                               acc_axle_box_vertical=np.ascontiguousarray(sides))
+                               acc_axle_box_vertical=np.ascontiguousarray(boxes[0]),
+                               acc_axle_box_lateral=np.ascontiguousarray(boxes[1]))
 
     for acc_v, acc_l, N, Q, acc_r in solver.run(chunk):
         n = acc_v.shape[0]
@@ -396,7 +405,8 @@ def simulate(config: SimulationConfig) -> SimulationResult:
                             normal_force=cat('normal_force', 2), lateral_force=cat('lateral_force', 2),
                             mileage_m=cat('mileage_m', 1), static_wheel_loads_N=solver.static_wheel_loads,
                             wall_time_s=wall, n_segments=solver.n_segments_built,
-                            acc_roll=cat('acc_roll', 1), acc_axle_box_vertical=cat('acc_axle_box_vertical', 2))
+                            acc_roll=cat('acc_roll', 1), acc_axle_box_vertical=cat('acc_axle_box_vertical', 2),
+                            acc_axle_box_lateral=cat('acc_axle_box_lateral', 2))
 
 
 def _axle_box_noise_seed(noise_seed: int) -> int:

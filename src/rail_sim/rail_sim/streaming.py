@@ -9,6 +9,11 @@ Mileage: the scenario's track runs from ``start_mileage_m`` (track coordinate 0)
 ``length_m``. The vehicle reference point is the leading wheelset; it starts at track coordinate
 :data:`RUN_START_M` so that the trailing wheelsets start on the track too, and the run ends when
 it reaches the end of the track.
+
+Channels: ``wheelset_<i>/vertical`` and ``wheelset_<i>/lateral`` per wheelset, or, for a scenario
+with ``axle_box_sides``, one sensor per axle box: ``wheelset_<i>/left/vertical``,
+``wheelset_<i>/left/lateral``, ``wheelset_<i>/right/vertical``, ``wheelset_<i>/right/lateral``
+(:attr:`rail_sim.simulate.SimulationResult.acc_axle_box_vertical` and ``acc_axle_box_lateral``).
 """
 from __future__ import annotations
 
@@ -71,6 +76,14 @@ def ground_truth(scenario: Scenario) -> ScenarioTruth:
         irregularity_seed=scenario.irregularity.seed)
 
 
+def stream_channels(n_wheelsets: int, axle_box_sides: bool = False) -> tuple[str, ...]:
+    """Channel names of the stream, in data order (see the module docstring)."""
+    if axle_box_sides:
+        return tuple(f'wheelset_{w + 1}/{side}/{d}' for w in range(n_wheelsets)
+                     for side in ('left', 'right') for d in ('vertical', 'lateral'))
+    return tuple(f'wheelset_{w + 1}/{d}' for w in range(n_wheelsets) for d in ('vertical', 'lateral'))
+
+
 @dataclass(frozen=True)
 class StreamedBlock:
     """One block of the stream: the acceleration record and the simulated time span (s)."""
@@ -101,8 +114,7 @@ def stream_scenario(scenario: Scenario, chunk_s: float = 0.1, stamp_origin_ns: i
 
     def make(acc: np.ndarray, mileage: np.ndarray, time_s: np.ndarray) -> StreamedBlock:
         nw = mileage.shape[0]
-        channels = tuple(f'wheelset_{w + 1}/{d}' for w in range(nw)
-                         for d in ('vertical', 'lateral'))
+        channels = stream_channels(nw, scenario.axle_box_sides)
         t0 = float(time_s[0])
         return StreamedBlock(
             AccelerationBlock(
@@ -127,9 +139,13 @@ def stream_scenario(scenario: Scenario, chunk_s: float = 0.1, stamp_origin_ns: i
 
     for b in iter_blocks(cfg, block_s=chunk_s):
         nw, n = b.acc_vertical.shape
-        acc = np.empty((2 * nw, n), dtype=np.float32)
-        acc[0::2] = b.acc_vertical
-        acc[1::2] = b.acc_lateral
+        if scenario.axle_box_sides:   # rows per wheelset: left v, left lat, right v, right lat
+            acc = np.stack([b.acc_axle_box_vertical, b.acc_axle_box_lateral], axis=2).reshape(4 * nw, n)
+            acc = acc.astype(np.float32)
+        else:
+            acc = np.empty((2 * nw, n), dtype=np.float32)
+            acc[0::2] = b.acc_vertical
+            acc[1::2] = b.acc_lateral
         pending.append((acc, b.mileage_m, b.time_s))
         n_pending += n
         while n_pending >= n_chunk:
