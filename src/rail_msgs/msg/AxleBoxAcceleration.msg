@@ -14,7 +14,8 @@ string vehicle_type
 float64 sample_rate_hz
 # Number of samples per channel in this block.
 uint32 samples
-# Channel names, one per channel, in data order: "wheelset_<i>/vertical", "wheelset_<i>/lateral".
+# Channel names, one per channel, in data order: "wheelset_<i>/vertical", "wheelset_<i>/lateral" (one
+# sensor per wheelset), or "wheelset_<i>/<left|right>/<vertical|lateral>" (one sensor per axle box).
 string[] channels
 # Accelerations (m/s^2, REP-103 axes: vertical positive up, lateral positive left), channel-major,
 # len(data) == len(channels) * samples. NaN marks a sample the sensor did not deliver.
