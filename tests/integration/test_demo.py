@@ -5,8 +5,6 @@ reports."""
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -15,37 +13,12 @@ import yaml
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-SCENARIO = {
-    'name': 'demo_short', 'description': 'short demo: loose fasteners, a CA void, a flat wheel',
-    'vehicle': 'CRH3', 'vehicle_id': 'CRH3-5001', 'speed_kmh': 300, 'sampling_hz': 10000,
-    'seed': 1,
-    'track': {'type': 'crts2_slab', 'length_m': 300, 'start_mileage_m': 123400,
-              'irregularity': {'psd': 'chinese_hsr', 'seed': 7}},
-    'noise': {'white_percent': 3},
-    'defects': [
-        {'type': 'fastener_looseness', 'start_m': 100, 'count': 5, 'rail': 'left'},
-        {'type': 'ca_mortar_disengagement', 'start_m': 200, 'length_m': 3.25},
-        {'type': 'wheel_flat', 'wheelset': 2, 'side': 'left', 'length_mm': 60, 'depth_mm': 0.08}],
-}
 ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope='module')
-def demo(tmp_path_factory):
-    from rail_bringup.graph import NodeSpec, missing_executables
-    missing = missing_executables([NodeSpec('rail_sim', 'simulator', 'simulator'),
-                                   NodeSpec('rail_features', 'features', 'features'),
-                                   NodeSpec('rail_detect', 'detector', 'detector')])
-    if missing:
-        pytest.skip(f'nodes not installed: {missing}')
-    tmp = tmp_path_factory.mktemp('demo')
-    path = tmp / 'demo_short.yaml'
-    path.write_text(yaml.safe_dump(SCENARIO))
-    bag = tmp / 'bags' / 'demo'
-    proc = subprocess.run([sys.executable, '-m', 'rail_bringup.cli.main', 'demo', '--scenario',
-                           str(path), '--rate', '0', '--record', str(bag), '--timeout', '900'],
-                          capture_output=True, text=True, timeout=1500)
-    return proc, bag
+def demo(run_demo, short_demo):
+    return run_demo(short_demo)
 
 
 def _rows(text: str) -> set[tuple[str, str]]:
@@ -60,7 +33,7 @@ def _rows(text: str) -> set[tuple[str, str]]:
     return out
 
 
-def test_demo_reports_match_the_ground_truth(demo):
+def test_demo_reports_match_the_ground_truth(demo, short_demo):
     proc, bag = demo
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out
@@ -73,9 +46,9 @@ def test_demo_reports_match_the_ground_truth(demo):
     assert 'the features node queues up to' in out
     # ... and the detector keeps the whole run for the degree models (the reports come late)
     overrides = yaml.safe_load((bag.parent / 'demo_logs' / 'demo_parameters.yaml').read_text())
-    assert overrides['detector']['ros__parameters']['degree_buffer_m'] >= SCENARIO['track']['length_m']
+    assert overrides['detector']['ros__parameters']['degree_buffer_m'] >= short_demo['track']['length_m']
     # ... and queues every feature record of the run (about 2 per metre), so no window is lost
-    assert overrides['detector']['ros__parameters']['input_queue_depth'] >= 2 * SCENARIO['track']['length_m']
+    assert overrides['detector']['ros__parameters']['input_queue_depth'] >= 2 * short_demo['track']['length_m']
     assert 'feature window(s) missing' not in out, out
     assert 'blocks dropped' not in out, out
 
