@@ -103,7 +103,8 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                                                      ('sweep_degree_corrugation_short.yaml', 26, 13),
                                                      ('sweep_degree_ca_anywhere.yaml', 84, 21),
                                                      ('sweep_degree_ca_anywhere_test.yaml', 4, 2),
-                                                     ('sweep_degree_ca_anywhere_test_large.yaml', 24, 6)])
+                                                     ('sweep_degree_ca_anywhere_test_large.yaml', 24, 6),
+                                                     ('sweep_degree_fastener_sides.yaml', 42, 21)])
 def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
     from pathlib import Path
 
@@ -130,6 +131,11 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
         assert {r.speed_kmh for r in runs} & (trained - {275.0, 325.0}) == set()
     if name == 'sweep_degree_fastener_rails.yaml':  # 2 vehicles x 2 speeds x 2 seeds x (15 x 3 rails + twin)
         assert len(runs) == 368 and {r.defect['rail'] for r in runs if r.defect} == {'both', 'left', 'right'}
+    if name == 'sweep_degree_fastener_sides.yaml':  # 2 vehicles x 21 speeds x 2 seeds x (15 x 3 rails + twin)
+        assert len(runs) == 3864 and all(r.axle_box_sides for r in runs)
+        new = expand(SweepConfig.from_file(path.with_name('sweep_degree_fastener_sides_new.yaml')))
+        assert len(new) == 736 and all(r.axle_box_sides for r in new)
+        assert {r.irregularity_seed for r in new}.isdisjoint({r.irregularity_seed for r in runs})
     if name == 'sweep_degree_fastener_one_rail.yaml':  # 2 vehicles x 21 speeds x 2 seeds x (15 x 2 rails + twin)
         assert len(runs) == 2604 and {r.defect['rail'] for r in runs if r.defect} == {'left', 'right'}
     if name == 'sweep_degree_corrugation_short.yaml':  # 2 vehicles x 13 speeds x 2 seeds x (7 x 2 + twin)
