@@ -172,3 +172,17 @@ def test_windows_near_a_support_defect_are_excluded_not_normal():
     near = np.array([False, True, True, True, True])
     lab = label_windows(cov, 'ca_mortar_disengagement', 'normal', 0.5, near)
     assert lab.tolist() == ['normal', EXCLUDED, EXCLUDED, 'ca_mortar_disengagement', EXCLUDED]
+
+
+def test_a_run_with_axle_box_channels_gives_stage_1_its_wheelset_channels():
+    from rail_detect.training_data import run_block
+    from rail_sim.dataset.store import RunData
+
+    names = tuple(f'wheelset_{w}/{d}' for w in (1, 2) for d in ('vertical', 'lateral'))
+    boxes = tuple(f'wheelset_{w}/{s}/vertical' for w in (1, 2) for s in ('left', 'right'))
+    accel = np.arange(8 * 10, dtype=np.float32).reshape(8, 10)
+    run = RunData(accel=accel, channels=names + boxes, sample_rate_hz=100.0, start_mileage_m=30.0,
+                  speed_mps=10.0, wheelset_offsets_m=np.array([0.0, 2.5]))
+    block = run_block(run)
+    assert block.channels == names
+    np.testing.assert_array_equal(block.data, accel[:4])

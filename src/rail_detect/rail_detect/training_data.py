@@ -363,16 +363,19 @@ def run_block(data: Any, noise_percent: float = 0.0, noise_seed: int = 0,
     Parameters
     ----------
     data : rail_sim.dataset.store.RunData
+        A run of a sweep with ``axle_box_sides`` gives its wheelset channels only (the stage-1
+        features read the wheelset's track signal, the mean of its two boxes).
     noise_percent : float
         White noise std in % of each channel's RMS (0: none).
     noise_seed : int
     """
     from rail_msgs_py.codecs import AccelerationBlock
-    x = np.asarray(data.accel, dtype=np.float64)
+    n = 2 * len(data.wheelset_offsets_m)
+    x = np.asarray(data.accel[:n], dtype=np.float64)
     if noise_percent > 0:
         from rail_sim.signal_out import add_white_noise
         x = add_white_noise(x, noise_percent, int(noise_seed) % (2**63))
-    return AccelerationBlock(data=x, channels=tuple(data.channels),
+    return AccelerationBlock(data=x, channels=tuple(data.channels[:n]),
                              sample_rate_hz=float(data.sample_rate_hz),
                              mileage_m=float(data.start_mileage_m), speed_mps=float(data.speed_mps),
                              wheelset_offsets_m=np.asarray(data.wheelset_offsets_m, dtype=float),
