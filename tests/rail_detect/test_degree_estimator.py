@@ -400,3 +400,4 @@ def test_a_side_channel_model_reads_a_stream_with_a_sensor_per_axle_box_as_it_wa
     with pytest.raises(ValueError, match="read the axle boxes' side channels; the stream has one sensor per wheelset"):
         side_only.estimate("fastener_looseness", start, plain, ref,
                            reference_speed_mps=twin.speed_mps)
+

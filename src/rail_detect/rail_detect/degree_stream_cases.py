@@ -65,7 +65,7 @@ def corrugation_cases() -> list[StreamCase]:
 
 
 def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int,
-              noise_percent: float = 1.0) -> dict[str, Any]:
+              noise_percent: float = 1.0, axle_box_sides: bool = False) -> dict[str, Any]:
     defect: dict[str, Any] = {"type": case.defect_type, "start_m": WINDOW_START_M + case.offset_m}
     if case.defect_type == "fastener_looseness":
         defect.update(count=int(case.degree), rail=case.rail)
@@ -80,19 +80,21 @@ def _scenario(case: StreamCase, vehicle: str, speed_kmh: float, seed: int,
     return {"name": "stream_case", "vehicle": vehicle, "speed_kmh": speed_kmh, "sampling_hz": 10000,
             "seed": seed, "track": {"type": "crts2_slab", "length_m": 110, "start_mileage_m": 0,
                                     "irregularity": {"psd": "chinese_hsr", "seed": seed + 1}},
-            "noise": {"white_percent": float(noise_percent)}, "defects": [defect]}
+            "noise": {"white_percent": float(noise_percent)}, "defects": [defect],
+            **({"axle_box_sides": True} if axle_box_sides else {})}
 
 
 def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None = None,
                       vehicle: str = "CRH3", speed_kmh: float = 300.0, seed: int = 6,
                       window_length_m: float = 5.0, progress: bool = True,
-                      noise_percent: float = 1.0, start_shifts_m: Sequence[float] | None = None
-                      ) -> list[dict[str, Any]]:
+                      noise_percent: float = 1.0, start_shifts_m: Sequence[float] | None = None,
+                      axle_box_sides: bool = False) -> list[dict[str, Any]]:
     """Simulate each case and read its degree through the node's path.
 
     ``noise_percent``: white measurement noise, % of RMS, on the stream and on the healthy
     twin that gives the reference (each with its own noise seed). ``start_shifts_m``: as
-    ``DegreeEstimator`` (default the node's: one read).
+    ``DegreeEstimator`` (default the node's: one read). ``axle_box_sides``: the stream and the
+    reference have one sensor per axle box (a side-channel model is then used where there is one).
     Returns one row per case: the case, the degree read, the stage and model, and the error.
     All cases share one track, irregularity and reference (the healthy twin of the first).
     """
@@ -109,11 +111,11 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
     if not cases:
         raise ValueError("cases: at least one StreamCase is needed")
     estimator = DegreeEstimator.from_directory(models_dir, start_shifts_m=start_shifts_m)
-    twin = healthy_twin(parse_scenario(_scenario(cases[0], vehicle, speed_kmh, seed, noise_percent)))
+    twin = healthy_twin(parse_scenario(_scenario(cases[0], vehicle, speed_kmh, seed, noise_percent, axle_box_sides)))
     reference = TrackReference.from_blocks(b.block for b in stream_scenario(twin, 0.1))
     rows = []
     for i, case in enumerate(tqdm(cases, desc="stream cases", disable=not progress)):
-        scen = parse_scenario(_scenario(case, vehicle, speed_kmh, seed, noise_percent))
+        scen = parse_scenario(_scenario(case, vehicle, speed_kmh, seed, noise_percent, axle_box_sides))
         att = DegreeAttacher(estimator, reference, window_length_m=window_length_m)
         for b in stream_scenario(scen, 0.1):
             att.on_block(b.block)
@@ -186,6 +188,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="white measurement noise on the stream and its reference, %% of RMS")
     p.add_argument("--start-shifts", type=float, nargs="+", default=None, metavar="M",
                    help="start shifts (m) averaged by models trained for an uncertain start (default: the node's, one read)")
+    p.add_argument("--axle-box-sides", action="store_true",
+                   help="one sensor per axle box on the stream and its reference (default: one per wheelset)")
     p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement", "rail_corrugation"),
                    default=("fastener_looseness", "ca_mortar_disengagement"),
                    help="defect types to read (default: the support defects; rail_corrugation: corrugation_cases)")
@@ -193,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     cases = [c for c in default_cases() + corrugation_cases() if c.defect_type in a.defects]
     rows = [r for v in a.speed_kmh for seed in a.seed
             for r in read_stream_cases(cases, a.models, a.vehicle, v, seed, noise_percent=a.noise_percent,
-                                       start_shifts_m=a.start_shifts)]
+                                       start_shifts_m=a.start_shifts, axle_box_sides=a.axle_box_sides)]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "stream_cases.json").write_text(json.dumps({"vehicle": a.vehicle, "speed_kmh": a.speed_kmh,
