@@ -57,7 +57,7 @@ def test_one_sensor_per_axle_box_streams_left_and_right_channels_of_the_same_run
     run; the features' track signal (the mean of the two boxes) is the wheelset's."""
     from dataclasses import replace
 
-    from rail_sim.streaming import stream_channels
+    from rail_msgs_py.channels import stream_channels
 
     quiet = replace(scenario, noise_white_percent=0.0)
     sided = [b.block for b in stream_scenario(replace(quiet, axle_box_sides=True), chunk_s=0.1)]

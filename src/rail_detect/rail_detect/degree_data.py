@@ -52,6 +52,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from rail_msgs_py.channels import side_channels, wheelset_channels
+
 from .degree_classes import degree_classes
 from .degree_input import axle_box_half_difference, build_degree_input
 
@@ -528,8 +530,8 @@ def run_degree_input(spec: Any, run: Any, twin_run: Any, twin_spec: Any,
     """
     for r, sp in ((run, spec), (twin_run, twin_spec)):
         nw = len(r.wheelset_offsets_m)
-        expected = tuple(f"wheelset_{w}/{d}" for w in range(1, nw + 1) for d in ("vertical", "lateral"))
-        sides = tuple(f"wheelset_{w}/{side}/vertical" for w in range(1, nw + 1) for side in ("left", "right"))
+        expected = wheelset_channels(nw)
+        sides = side_channels(nw, ("vertical",))
         if tuple(r.channels) not in (expected, expected + sides):
             raise ValueError(f"run channels must be {expected}, optionally followed by {sides}; "
                              f"got {tuple(r.channels)}")

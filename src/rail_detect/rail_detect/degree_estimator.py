@@ -32,6 +32,8 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import torch
 
+from rail_msgs_py.channels import stream_channels
+
 from .degree_classes import DegreeClasses
 from .degree_data import (DEFECT_OF_LABEL, DegreeSpanConfig, decimate_record, estimate_wavelength_m,
                           normalise_reference_rms, transform_input, wheelset_span_records)
@@ -188,9 +190,8 @@ def wheelset_records_of(data: np.ndarray, channels: Sequence[str], n_wheelsets: 
         Other channel names, or a side-channel model on a stream with one sensor per wheelset.
     """
     nw = int(n_wheelsets)
-    unsided = tuple(f"wheelset_{w}/{d}" for w in range(1, nw + 1) for d in ("vertical", "lateral"))
-    sided = tuple(f"wheelset_{w}/{side}/{d}" for w in range(1, nw + 1)
-                  for side in ("left", "right") for d in ("vertical", "lateral"))
+    unsided = stream_channels(nw)
+    sided = stream_channels(nw, axle_box_sides=True)
     channels = tuple(channels)
     if channels == unsided:
         if side_channels:

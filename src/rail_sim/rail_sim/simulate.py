@@ -41,6 +41,8 @@ from typing import Iterator, Optional
 
 import numpy as np
 
+from rail_msgs_py.channels import side_channels, wheelset_channels
+
 from .defects import (CaMortarDisengagement, DippedJoint, FastenerLooseness, RailCorrugation, Squat, WheelFlat,
                       parse_defect, rail_elevation, rail_elevation_slope)
 from .irregularity import PSD_NAMES, make_irregularity_field
@@ -198,13 +200,9 @@ class SimulationResult:
 
 
 def _channel_names(nw: int) -> list:
-    names = []
-    for w in range(nw):
-        names += [f'wheelset_{w + 1}/vertical', f'wheelset_{w + 1}/lateral']
+    names = list(wheelset_channels(nw))
     for q in ('normal_force', 'lateral_force'):
-        for w in range(nw):
-            for side in ('left', 'right'):
-                names.append(f'wheelset_{w + 1}/{side}/{q}')
+        names += side_channels(nw, (q,))
     return names
 
 

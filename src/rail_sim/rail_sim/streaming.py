@@ -22,6 +22,7 @@ from typing import Iterator
 
 import numpy as np
 
+from rail_msgs_py.channels import stream_channels
 from rail_msgs_py.codecs import AccelerationBlock, DefectTruth, ScenarioTruth
 from rail_sim.dataset.sweep import RUN_START_M
 from rail_sim.scenario import Scenario
@@ -74,14 +75,6 @@ def ground_truth(scenario: Scenario) -> ScenarioTruth:
         speed_mps=scenario.speed_mps, defects=tuple(defects),
         irregularity_psd=scenario.irregularity.psd,
         irregularity_seed=scenario.irregularity.seed)
-
-
-def stream_channels(n_wheelsets: int, axle_box_sides: bool = False) -> tuple[str, ...]:
-    """Channel names of the stream, in data order (see the module docstring)."""
-    if axle_box_sides:
-        return tuple(f'wheelset_{w + 1}/{side}/{d}' for w in range(n_wheelsets)
-                     for side in ('left', 'right') for d in ('vertical', 'lateral'))
-    return tuple(f'wheelset_{w + 1}/{d}' for w in range(n_wheelsets) for d in ('vertical', 'lateral'))
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rail_msgs_py.channels import side_channels, wheelset_channels
 from rail_sim.dataset.store import RunData
 from rail_sim.dataset.sweep import RUN_START_M, RunSpec
 
@@ -27,11 +28,11 @@ def simulate_run(spec: RunSpec) -> RunData:
     accel = np.empty((2 * nw, res.acc_vertical.shape[1]), dtype=np.float32)
     accel[0::2] = res.acc_vertical
     accel[1::2] = res.acc_lateral
-    channels = tuple(f'wheelset_{w + 1}/{d}' for w in range(nw) for d in ('vertical', 'lateral'))
+    channels = wheelset_channels(nw)
     if spec.axle_box_sides:
         sides = res.acc_axle_box_vertical.reshape(2 * nw, -1).astype(np.float32)
         accel = np.concatenate([accel, sides])
-        channels += tuple(f'wheelset_{w + 1}/{side}/vertical' for w in range(nw) for side in ('left', 'right'))
+        channels += side_channels(nw, ('vertical',))
     mileage = res.mileage_m
     return RunData(accel=accel, channels=channels, sample_rate_hz=float(res.rate_hz),
                    start_mileage_m=float(mileage[0, 0]), speed_mps=cfg.speed_m_s,
