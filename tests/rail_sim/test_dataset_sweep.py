@@ -5,7 +5,7 @@ import collections
 
 import pytest
 
-from rail_sim.dataset.sweep import RunSpec, SweepConfig, expand, subset
+from rail_sim.dataset.sweep import RUN_START_M, RunSpec, SweepConfig, expand, subset
 
 
 def test_default_sweep_has_the_papers_run_counts_per_vehicle():
@@ -104,7 +104,8 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                                                      ('sweep_degree_ca_anywhere.yaml', 84, 21),
                                                      ('sweep_degree_ca_anywhere_test.yaml', 4, 2),
                                                      ('sweep_degree_ca_anywhere_test_large.yaml', 24, 6),
-                                                     ('sweep_degree_fastener_sides.yaml', 42, 21)])
+                                                     ('sweep_degree_fastener_sides.yaml', 42, 21),
+                                                     ('sweep_degree_fastener_settled.yaml', 42, 21)])
 def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
     from pathlib import Path
 
@@ -136,6 +137,13 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
         new = expand(SweepConfig.from_file(path.with_name('sweep_degree_fastener_sides_new.yaml')))
         assert len(new) == 736 and all(r.axle_box_sides for r in new)
         assert {r.irregularity_seed for r in new}.isdisjoint({r.irregularity_seed for r in runs})
+    if name == 'sweep_degree_fastener_settled.yaml':  # the side sweep's grid, the defect 30 m into 64 m
+        sides = expand(SweepConfig.from_file(path.with_name('sweep_degree_fastener_sides.yaml')))
+        assert len(runs) == 3864 and all(r.axle_box_sides for r in runs)
+        assert [(r.vehicle, r.speed_kmh, r.irregularity_seed, r.label) for r in runs] == \
+            [(r.vehicle, r.speed_kmh, r.irregularity_seed, r.label) for r in sides]
+        assert {r.track_length_m for r in runs} == {64.0}
+        assert {r.defect['start_m'] - RUN_START_M for r in runs if r.defect} == {30.0}
     if name == 'sweep_degree_fastener_one_rail.yaml':  # 2 vehicles x 21 speeds x 2 seeds x (15 x 2 rails + twin)
         assert len(runs) == 2604 and {r.defect['rail'] for r in runs if r.defect} == {'left', 'right'}
     if name == 'sweep_degree_corrugation_short.yaml':  # 2 vehicles x 13 speeds x 2 seeds x (7 x 2 + twin)
