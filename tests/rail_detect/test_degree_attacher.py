@@ -68,6 +68,29 @@ def test_a_report_that_comes_after_the_whole_span_gets_its_degree_at_once(stream
     assert d.stage == 'resnet' and 0.325 <= d.degree <= 6.5 and not att.pending and att.failures == 0
 
 
+@pytest.mark.parametrize('stand_in', [True, False])
+def test_a_degree_read_on_a_vehicle_with_a_flat_wheelset_says_how_it_read_that_wheelset(stream, stand_in):
+    blocks, ref = stream
+    est = DegreeEstimator.from_directory(None, flat_stand_in=stand_in)
+    att = DegreeAttacher(est, ref)
+    att.flat_wheelsets = {2}                 # the detector judged wheelset 2 flat
+    for b in blocks:
+        att.on_block(b)
+    d = att.on_report(_report('CRH3'))
+    assert att.failures == 0 and d.degree_unit == 'm', att.last_error
+    if stand_in:
+        assert d.evidence['degree_flat_wheelsets_replaced'] == 1
+        assert d.evidence['degree_wheelset_2_read_from'] == 1
+        assert 'degree_flat_wheelsets_unreplaced' not in d.evidence
+    else:
+        assert d.evidence['degree_flat_wheelsets_unreplaced'] == 1
+        assert 'degree_flat_wheelsets_replaced' not in d.evidence
+    healthy = DegreeAttacher(est, ref)     # no flat: no flat evidence
+    for b in blocks:
+        healthy.on_block(b)
+    assert not any('flat' in k for k in healthy.on_report(_report('CRH3')).evidence)
+
+
 def test_without_a_reference_reports_pass_unchanged(stream):
     att = DegreeAttacher(DegreeEstimator.from_directory(None), None)
     rep = _report('CRH3')

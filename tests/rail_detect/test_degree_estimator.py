@@ -401,3 +401,56 @@ def test_a_side_channel_model_reads_a_stream_with_a_sensor_per_axle_box_as_it_wa
         side_only.estimate("fastener_looseness", start, plain, ref,
                            reference_speed_mps=twin.speed_mps)
 
+
+
+def test_flat_substitutes_take_the_nearest_healthy_wheelset_of_the_same_bogie_first():
+    from rail_detect.degree_estimator import flat_substitutes
+
+    assert flat_substitutes({2}, 4) == {2: 1}
+    assert flat_substitutes({1}, 4) == {1: 2}
+    assert flat_substitutes({3}, 4) == {3: 4}
+    assert flat_substitutes({3, 4}, 4) == {3: 2, 4: 2}     # whole rear bogie flat: the nearest ahead
+    assert flat_substitutes({1, 2}, 4) == {1: 3, 2: 3}
+    assert flat_substitutes({1, 2, 3, 4}, 4) == {}           # nothing healthy to read instead
+    assert flat_substitutes({6}, 4) == {} and flat_substitutes([], 4) == {}
+    with pytest.raises(ValueError, match="1-based"):
+        flat_substitutes({0}, 4)
+    with pytest.raises(ValueError, match="n_wheelsets"):
+        flat_substitutes({1}, 0)
+
+
+def _with_impacts(blocks, wheelset: int, period_s: float = 0.034, amplitude: float = 400.0):
+    """The blocks with a train of decaying impacts (a flat's signature) on one wheelset's channels."""
+    out = []
+    for b in blocks:
+        data = np.array(b.data, dtype=np.float64)
+        t = (b.mileage_m / b.speed_mps) + np.arange(b.samples) / b.sample_rate_hz
+        phase = np.mod(t, period_s)
+        data[2 * (wheelset - 1):2 * wheelset] += amplitude * np.exp(-phase / 0.002) * np.cos(2 * np.pi * 600 * phase)
+        out.append(replace(b, data=data))
+    return out
+
+
+def test_a_flat_wheelset_is_read_from_its_stand_in_so_its_impacts_never_reach_the_degree_input(tiny_dataset,
+                                                                                               model_dir):
+    out, *_ = model_dir
+    est = DegreeEstimator.from_directory(out, flat_stand_in=True)
+    run, spec, twin = _ca_run(tiny_dataset)
+    start = spec.defect["start_m"]
+    blocks = _blocks(run, 250, "CRH3")
+    ref = _reference(twin, start - 1.0, 8.0)
+    clean, *_ = est.input_of("ca_void", start, blocks, ref, twin.speed_mps)
+    x, *_ = est.input_of("ca_void", start, blocks, ref, twin.speed_mps, flat_wheelsets=[2])
+    np.testing.assert_array_equal(x[1], x[0])              # wheelset 2's rows are wheelset 1's
+    assert not np.allclose(clean[1], clean[0])
+    flat_blocks = _with_impacts(blocks, wheelset=2)
+    e_flat = est.estimate("ca_void", start, flat_blocks, ref, twin.speed_mps, flat_wheelsets=[2])
+    e_clean = est.estimate("ca_void", start, blocks, ref, twin.speed_mps, flat_wheelsets=[2])
+    assert e_flat.substituted_wheelsets == ((2, 1),) and e_flat.unreplaced_flat_wheelsets == ()
+    assert (e_flat.label, e_flat.confidence) == (e_clean.label, e_clean.confidence)
+    # without the stand-in the impacts are read: the input changes, and the estimate says so
+    off = DegreeEstimator.from_directory(out)                  # the default: no stand-in
+    x_off, *_ = off.input_of("ca_void", start, flat_blocks, ref, twin.speed_mps, flat_wheelsets=[2])
+    assert np.abs(x_off[1] - clean[1]).max() > 1.0
+    e_off = off.estimate("ca_void", start, flat_blocks, ref, twin.speed_mps, flat_wheelsets=[2])
+    assert e_off.substituted_wheelsets == () and e_off.unreplaced_flat_wheelsets == (2,)

@@ -116,3 +116,17 @@ def test_degree_start_shifts_come_from_the_parameter_and_bad_ones_are_refused(ro
     with pytest.raises(ValueError, match="degree_start_shifts_m must be .* got '0.5 m'"):
         DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
                                           Parameter('degree_start_shifts_m', value='0.5 m')])
+
+
+def test_the_flat_wheelset_stand_in_is_off_unless_the_parameter_turns_it_on(ros, model_dir):
+    from rclpy.parameter import Parameter
+
+    from rail_detect.detector_node import DetectorNode
+
+    det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir))])
+    assert det.degrees.estimator.flat_stand_in is False
+    det.destroy_node()
+    det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
+                                            Parameter('degree_flat_stand_in', value=True)])
+    assert det.degrees.estimator.flat_stand_in is True
+    det.destroy_node()

@@ -43,4 +43,5 @@ detector:
     reference_bag: ''                  # normal-condition bag of the line (as features'); '' = none
     degree_stage2_vehicles: ''         # e.g. 'CRH3': other vehicles use their stage-3 (MFMM) model
     degree_start_shifts_m: ''          # e.g. '-0.5,0,0.5': start shifts (m) averaged by uncertain-start models; '' = default (one read)
+    degree_flat_stand_in: false        # true: read a wheelset judged flat from a healthy one in the degree inputs
     input_queue_depth: 200             # input subscription history; holes in the window grid -> /diagnostics

@@ -11,6 +11,12 @@ model's) and the model version. The stage-1 type confidence stays in ``confidenc
 model's class probability goes into the evidence as ``degree_confidence``, and the number of
 start-shifted reads it averaged as ``degree_reads`` (``DegreeEstimator`` start-shift averaging).
 
+The wheelsets the detector has judged flat (:attr:`DegreeAttacher.flat_wheelsets`, kept up to date
+by the node) are read from a healthy stand-in (``DegreeEstimator``, "A flat wheel on the running
+vehicle"); the evidence then says so: ``degree_flat_wheelsets_replaced`` (count) and
+``degree_wheelset_<n>_read_from`` (the stand-in's number), and ``degree_flat_wheelsets_unreplaced``
+where no healthy wheelset was left. A degree estimated before a flat was judged is not redone.
+
 Where the defect starts
 -----------------------
 A fastener or CA report spans whole support windows (5 m by default, on a fixed mileage grid),
@@ -69,6 +75,8 @@ class DegreeAttacher:
         self.blocks: deque[AccelerationBlock] = deque()
         self.pending: dict[str, _Pending] = {}
         self.estimates: dict[str, Any] = {}
+        #: Wheelset numbers (1-based) judged flat so far; the node copies the detector's.
+        self.flat_wheelsets: set[int] = set()
         self.failures = 0
         self.last_error = ''
 
@@ -140,7 +148,8 @@ class DegreeAttacher:
             try:
                 est = self.estimator.estimate(p.report.defect_type, p.defect_start_m,
                                               list(self.blocks), self.reference,
-                                              vehicle_type=p.report.vehicle_type or None)
+                                              vehicle_type=p.report.vehicle_type or None,
+                                              flat_wheelsets=sorted(self.flat_wheelsets))
             except ValueError as exc:
                 self.failures += 1
                 self.last_error = f'{key}: {exc}'
@@ -154,5 +163,12 @@ class DegreeAttacher:
         unit = {'mm': 'mm', 'count': 'count', 'm': 'm'}.get(est.unit, '')
         evidence = {**report.evidence, 'degree_confidence': float(est.confidence),
                     'degree_reads': float(len(est.start_shifts_m))}
+        subs = getattr(est, 'substituted_wheelsets', ())
+        unreplaced = getattr(est, 'unreplaced_flat_wheelsets', ())
+        if subs:
+            evidence['degree_flat_wheelsets_replaced'] = float(len(subs))
+            evidence.update({f'degree_wheelset_{flat}_read_from': float(stand_in) for flat, stand_in in subs})
+        if unreplaced:
+            evidence['degree_flat_wheelsets_unreplaced'] = float(len(unreplaced))
         return replace(report, degree=float(est.degree), degree_unit=unit, stage=est.stage,
                        model_version=est.model_version, evidence=evidence)

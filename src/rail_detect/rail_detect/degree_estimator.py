@@ -19,6 +19,20 @@ After stage 1 reports a defect type over a span of track, :class:`DegreeEstimato
 5. returns a :class:`DegreeEstimate`: degree, unit, confidence (softmax probability of the
    class), stage and model version.
 
+A flat wheel on the running vehicle
+-----------------------------------
+A wheel flat's impacts recur every wheel revolution on its wheelset wherever it runs, so that
+wheelset's measured-minus-reference input carries them over every span, and no degree model saw
+them in training (the demo's 60 mm flat on wheelset 2 put the fastener degree at p 0.23, and a
+retrained candidate read 5 loose fasteners as 12). Given the wheelsets the detector has judged
+flat (``flat_wheelsets``), the estimator can read each one's rows (reference and measured, and
+its corrugation wavelength) from the nearest healthy wheelset instead, that of the same bogie
+first (:func:`flat_substitutes`): the rows are cut in track coordinates, so the stand-in ran
+over the same span. The estimate lists the substitutions it made, or the flat wheelsets it read
+as they are. The stand-in is off by default (``flat_stand_in``): with the shipped models it read
+fewer fastener and CA degrees of runs with a flat than reading the flat wheelset as it is (20
+against 23 exact of 48, README_degree "A flat wheel on the running vehicle").
+
 No rclpy here; the node passes blocks and gets a dataclass back.
 """
 
@@ -41,7 +55,7 @@ from .degree_input import build_degree_input
 from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_model
 
 __all__ = ["DEFAULT_START_SHIFTS_M", "DegreeEstimate", "DegreeModel", "DegreeEstimator", "concatenate_blocks",
-           "default_model_dir", "has_axle_box_sides", "shift_samples", "wheelset_records_of"]
+           "default_model_dir", "flat_substitutes", "has_axle_box_sides", "shift_samples", "wheelset_records_of"]
 
 #: Start shifts (m) whose readings are averaged by default, per degree key, for models trained
 #: for an uncertain start: none, every model reads its span once. Five reads within +-0.5 m
@@ -83,6 +97,11 @@ class DegreeEstimate:
         Track span the estimate is for, m.
     start_shifts_m : tuple of float
         Shifts of the span start (m) whose class probabilities were averaged; ``(0.0,)``: one read.
+    substituted_wheelsets : tuple of (int, int)
+        ``(flat, stand_in)`` wheelset numbers (1-based): the flat wheelset's rows were read from the
+        stand-in's (module notes, "A flat wheel on the running vehicle").
+    unreplaced_flat_wheelsets : tuple of int
+        Flat wheelsets (1-based) read as they are, for want of a healthy one.
     """
 
     defect: str
@@ -98,6 +117,8 @@ class DegreeEstimate:
     span_start_m: float
     span_length_m: float
     start_shifts_m: tuple[float, ...] = (0.0,)
+    substituted_wheelsets: tuple[tuple[int, int], ...] = ()
+    unreplaced_flat_wheelsets: tuple[int, ...] = ()
 
 
 @dataclass
@@ -208,6 +229,50 @@ def wheelset_records_of(data: np.ndarray, channels: Sequence[str], n_wheelsets: 
     return np.stack(rows, axis=1).reshape(len(rows) * nw, -1)
 
 
+def flat_substitutes(flat_wheelsets: Iterable[int], n_wheelsets: int,
+                     wheelsets_per_bogie: int = 2) -> dict[int, int]:
+    """Stand-in for each flat wheelset: the nearest healthy one, of the same bogie first.
+
+    Parameters
+    ----------
+    flat_wheelsets : iterable of int
+        Wheelset numbers judged flat, 1-based as in the reports; numbers beyond ``n_wheelsets``
+        are ignored (wheelsets the model does not read).
+    n_wheelsets : int
+        Wheelsets the model reads (1..n_wheelsets).
+    wheelsets_per_bogie : int, default 2
+        Bogie size: wheelsets ``1-2``, ``3-4``, ... share a bogie.
+
+    Returns
+    -------
+    dict
+        ``{flat: stand_in}`` (1-based); a flat wheelset with no healthy one left is absent.
+        Ties in distance go to the same bogie, then to the wheelset ahead.
+
+    Examples
+    --------
+    >>> flat_substitutes({2}, 4)
+    {2: 1}
+    >>> flat_substitutes({3, 4}, 4)
+    {3: 2, 4: 2}
+    """
+    nw = int(n_wheelsets)
+    if nw < 1:
+        raise ValueError(f"n_wheelsets must be >= 1; got {n_wheelsets!r}")
+    if int(wheelsets_per_bogie) < 1:
+        raise ValueError(f"wheelsets_per_bogie must be >= 1; got {wheelsets_per_bogie!r}")
+    flat = {int(w) for w in flat_wheelsets}
+    if any(w < 1 for w in flat):
+        raise ValueError(f"flat_wheelsets are 1-based wheelset numbers (>= 1); got {sorted(flat)}")
+    healthy = [w for w in range(1, nw + 1) if w not in flat]
+    bogie = lambda w: (w - 1) // int(wheelsets_per_bogie)  # noqa: E731
+    out: dict[int, int] = {}
+    for w in sorted(f for f in flat if f <= nw):
+        if healthy:
+            out[w] = min(healthy, key=lambda h: (bogie(h) != bogie(w), abs(h - w), h > w))
+    return out
+
+
 def shift_samples(shifts_m: Sequence[float], config: DegreeSpanConfig) -> np.ndarray:
     """Start shifts (m) as whole samples of the span grid of ``config`` (int array)."""
     return np.rint(np.asarray(shifts_m, dtype=float) * config.samples / config.span_length_m).astype(int)
@@ -232,11 +297,15 @@ class DegreeEstimator:
         uncertain start (``start_jitter_m`` > 0; each shift at most that): per degree key, or one
         sequence for every such model. Default :data:`DEFAULT_START_SHIFTS_M`; ``[0]`` reads once.
         Models trained on exact starts always read once.
+    flat_stand_in : bool, default False
+        Read the wheelsets given as flat from a healthy stand-in (module notes); False reads them
+        as they are (the estimate still lists them, ``unreplaced_flat_wheelsets``).
     """
 
     def __init__(self, model_paths: Iterable[str | Path], span_before_m: float | None = None,
                  stage2_vehicles: Iterable[str] | None = None,
-                 start_shifts_m: Mapping[str, Sequence[float]] | Sequence[float] | None = None) -> None:
+                 start_shifts_m: Mapping[str, Sequence[float]] | Sequence[float] | None = None,
+                 flat_stand_in: bool = False) -> None:
         self.models: list[DegreeModel] = []
         for p in model_paths:
             model, meta = load_torch_model(p)
@@ -246,6 +315,7 @@ class DegreeEstimator:
         if not self.models:
             raise ValueError("model_paths must name at least one degree model file")
         self.span_before_m = None if span_before_m is None else float(span_before_m)
+        self.flat_stand_in = bool(flat_stand_in)
         self._gains: dict[Path, Any] = {}  # model path -> CorrugationGain, parsed on first use
         self.start_shifts_m = self._shift_table(start_shifts_m)
         if stage2_vehicles is not None:
@@ -280,6 +350,11 @@ class DegreeEstimator:
             raise ValueError(f"start_shifts_m[{m.defect!r}] = {list(shifts)} m: every shift must be within "
                              f"+-{cfg.start_jitter_m:g} m, the start uncertainty {m.path.name} was trained for")
         return shifts
+
+    def stand_ins(self, flat_wheelsets: Iterable[int], n_wheelsets: int) -> dict[int, int]:
+        """``{flat: stand_in}`` (1-based) this estimator reads (:func:`flat_substitutes`; none when
+        ``flat_stand_in`` is off)."""
+        return flat_substitutes(flat_wheelsets, n_wheelsets) if self.flat_stand_in else {}
 
     @classmethod
     def from_directory(cls, directory: str | Path | None = None, **kwargs: Any) -> "DegreeEstimator":
@@ -358,7 +433,8 @@ class DegreeEstimator:
     def estimate(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
                  reference_speed_mps: float | None = None, vehicle_type: str | None = None,
                  wavelength_m: float | Sequence[float] | None = None,
-                 corrugation_length_m: float | None = None) -> DegreeEstimate:
+                 corrugation_length_m: float | None = None,
+                 flat_wheelsets: Iterable[int] = ()) -> DegreeEstimate:
         """Degree of the defect that starts at ``defect_start_m`` (track coordinate, m).
 
         Parameters
@@ -379,6 +455,9 @@ class DegreeEstimator:
             Corrugation wavelength from stage 1 (m); estimated from the stream when None.
         corrugation_length_m : float, optional
             Corrugated length used for the wavelength estimate (default: the span after the start).
+        flat_wheelsets : iterable of int, optional
+            Wheelsets (1-based) judged flat: read from a healthy stand-in with ``flat_stand_in``
+            (:func:`flat_substitutes`), else as they are; the estimate lists them either way.
 
         Raises
         ------
@@ -386,9 +465,12 @@ class DegreeEstimator:
             Blocks that do not cover the span, a reference of the wrong shape, or a rate the
             model cannot be fed.
         """
+        flat = tuple(sorted({int(w) for w in flat_wheelsets}))
         xs, chosen, stage, mismatch, shifts = self.inputs_of(defect, defect_start_m, blocks, reference,
                                                              reference_speed_mps, vehicle_type, wavelength_m,
-                                                             corrugation_length_m)
+                                                             corrugation_length_m, flat)
+        nw_model = int(chosen.metadata.input_shape[0])
+        subs = self.stand_ins(flat, nw_model)
         meta = chosen.metadata
         prob = torch.softmax(chosen.inference(torch.as_tensor(xs)), dim=1).mean(dim=0).numpy()
         label = int(prob.argmax())
@@ -398,12 +480,15 @@ class DegreeEstimator:
                               quantity=classes.quantity, label=label, confidence=float(prob[label]),
                               stage=stage, model_version=chosen.version, model_vehicle_type=meta.vehicle_type,
                               vehicle_mismatch=mismatch, span_start_m=float(defect_start_m) - cfg.span_before_m,
-                              span_length_m=float(cfg.span_length_m), start_shifts_m=shifts)
+                              span_length_m=float(cfg.span_length_m), start_shifts_m=shifts,
+                              substituted_wheelsets=tuple(sorted(subs.items())),
+                              unreplaced_flat_wheelsets=tuple(w for w in flat if w <= nw_model and w not in subs))
 
     def input_of(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
                  reference_speed_mps: float | None = None, vehicle_type: str | None = None,
                  wavelength_m: float | Sequence[float] | None = None,
-                 corrugation_length_m: float | None = None) -> tuple[np.ndarray, DegreeModel, str, bool]:
+                 corrugation_length_m: float | None = None,
+                 flat_wheelsets: Iterable[int] = ()) -> tuple[np.ndarray, DegreeModel, str, bool]:
         """The input the chosen model reads from the start it is given: ``(x, model, stage name,
         vehicle_mismatch)``, ``x`` of shape ``(n_wheelsets, 5, L)`` float32 (parameters as :meth:`estimate`).
 
@@ -417,20 +502,20 @@ class DegreeEstimator:
         """
         x, chosen, stage, mismatch, cfg = self._built_input(defect, defect_start_m, blocks, reference,
                                                             reference_speed_mps, vehicle_type, wavelength_m,
-                                                            corrugation_length_m)
+                                                            corrugation_length_m, flat_wheelsets)
         return self._cut(x, cfg, [0])[0], chosen, stage, mismatch
 
     def inputs_of(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
                   reference_speed_mps: float | None = None, vehicle_type: str | None = None,
-                  wavelength_m: float | Sequence[float] | None = None, corrugation_length_m: float | None = None
-                  ) -> tuple[np.ndarray, DegreeModel, str, bool, tuple[float, ...]]:
+                  wavelength_m: float | Sequence[float] | None = None, corrugation_length_m: float | None = None,
+                  flat_wheelsets: Iterable[int] = ()) -> tuple[np.ndarray, DegreeModel, str, bool, tuple[float, ...]]:
         """The inputs whose readings :meth:`estimate` averages: ``(xs, model, stage name,
         vehicle_mismatch, shifts)``, ``xs`` of shape ``(len(shifts), n_wheelsets, 5, L)``, one
         input per start shift (m, :meth:`shifts_of`), each cut from the one build of :meth:`input_of`
         (the shifts lie within its margins) and normalised as a training crop is."""
         x, chosen, stage, mismatch, cfg = self._built_input(defect, defect_start_m, blocks, reference,
                                                             reference_speed_mps, vehicle_type, wavelength_m,
-                                                            corrugation_length_m)
+                                                            corrugation_length_m, flat_wheelsets)
         shifts = self.shifts_of(chosen)
         return self._cut(x, cfg, shift_samples(shifts, cfg)), chosen, stage, mismatch, shifts
 
@@ -449,8 +534,8 @@ class DegreeEstimator:
 
     def _built_input(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
                      reference_speed_mps: float | None, vehicle_type: str | None,
-                     wavelength_m: float | Sequence[float] | None, corrugation_length_m: float | None
-                     ) -> tuple[np.ndarray, DegreeModel, str, bool, DegreeSpanConfig]:
+                     wavelength_m: float | Sequence[float] | None, corrugation_length_m: float | None,
+                     flat_wheelsets: Iterable[int] = ()) -> tuple[np.ndarray, DegreeModel, str, bool, DegreeSpanConfig]:
         """The chosen model's input over its span and margins, transformed as in training."""
         vt = vehicle_type if vehicle_type is not None else str(getattr(blocks[0], "vehicle_type", ""))
         chosen, stage, mismatch = self.select(defect, vt, has_axle_box_sides(blocks[0].channels))
@@ -486,6 +571,15 @@ class DegreeEstimator:
                 corr = wheelset_span_records(meas, fs_used, speed, mil0, offsets, float(defect_start_m), length)
                 lam = np.array([estimate_wavelength_m(corr[w, 0], fs_used, speed, cfg.wavelength_trials,
                                                       method=cfg.wavelength_method) for w in range(nw_model)])
+        subs = self.stand_ins(flat_wheelsets, nw_model)
+        if subs:  # module notes, "A flat wheel on the running vehicle"
+            rec, ref = rec.copy(), ref.copy()
+            if lam is not None:
+                lam = np.broadcast_to(np.asarray(lam, dtype=float), (nw_model,)).copy()
+            for flat, stand_in in subs.items():
+                rec[flat - 1], ref[flat - 1] = rec[stand_in - 1], ref[stand_in - 1]
+                if lam is not None:
+                    lam[flat - 1] = lam[stand_in - 1]
         x = build_degree_input(rec, ref, fs_used, speed, lam, span_len, int(build.samples),
                                cfg.alignment, reference_speed_mps=v_ref)
         gain = self.gain_of(chosen) if cfg.gain_normalise else None

@@ -290,6 +290,11 @@ class StreamingDetector:
         self._expire_corr_cells()
         return out + self._release_support() + self._release_dips()
 
+    @property
+    def flat_wheelsets(self) -> frozenset[int]:
+        """Wheelset numbers (1-based) judged flat so far."""
+        return frozenset(self._flat_wheelsets)
+
     def on_wheel_revolutions(self, rev: WheelRevolutions) -> list[Defect]:
         """Consume one wheel's revolution record; a report when the wheel is judged flat."""
         self.windows_seen['wheel'] += 1

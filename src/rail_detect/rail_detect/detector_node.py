@@ -31,6 +31,11 @@ degree_start_shifts_m : str
     Comma-separated start shifts (m) whose readings a degree model trained for an uncertain start
     averages, e.g. '-0.5,-0.25,0,0.25,0.5'; '0' or '' = one read (the default,
     ``rail_detect.degree_estimator.DEFAULT_START_SHIFTS_M``).
+degree_flat_stand_in : bool
+    Read a wheelset the wheel-flat rule judged flat from the nearest healthy wheelset (same
+    bogie first) in the degree inputs (default false: with the shipped models that read fewer
+    degrees right; ``rail_detect.degree_estimator``, "A flat wheel on the running vehicle").
+    Either way a degree read on a vehicle with a flat wheelset says so in the report's evidence.
 input_queue_depth : int
     History depth of the input subscriptions (default 200, ``rail_msgs_py.qos.DATA_DEPTH``):
     records that arrive while the node is busy wait there, and beyond it the oldest are lost.
@@ -85,6 +90,7 @@ class DetectorNode(Node):
         self.declare_parameter('degree_buffer_m', 1500.0)
         self.declare_parameter('degree_stage2_vehicles', '')
         self.declare_parameter('degree_start_shifts_m', '')
+        self.declare_parameter('degree_flat_stand_in', False)
         self.declare_parameter('input_queue_depth', qos.DATA_DEPTH)
         from rail_detect.detector import DetectorConfig, StreamingDetector
         from rail_detect.stage1_model import Stage1Models, default_model_dir
@@ -148,8 +154,12 @@ class DetectorNode(Node):
         except ValueError:
             raise ValueError("degree_start_shifts_m must be '' or comma-separated shifts in m "
                              f"(e.g. '-0.5,0,0.5'); got {shifts_text!r}") from None
+        stand_in = self.get_parameter('degree_flat_stand_in').value
+        if not isinstance(stand_in, bool):
+            raise ValueError(f"degree_flat_stand_in must be true or false; got {stand_in!r}")
         estimator = DegreeEstimator.from_directory(  # refused at start if bad
-            path or None, stage2_vehicles=vehicles or None, start_shifts_m=shifts)
+            path or None, stage2_vehicles=vehicles or None, start_shifts_m=shifts,
+            flat_stand_in=stand_in)
         reference = None
         if bag:
             from rail_features.reference import reference_from_bag
@@ -177,6 +187,7 @@ class DetectorNode(Node):
     # -- callbacks -----------------------------------------------------------------------
     def _publish(self, defects: list[Any]) -> None:
         if self.degrees is not None:
+            self.degrees.flat_wheelsets = set(self.detector.flat_wheelsets)
             defects = [self.degrees.on_report(d) for d in defects]
         self._send(defects)
 
@@ -196,6 +207,7 @@ class DetectorNode(Node):
             self.bad_messages += 1
             self.get_logger().warning(f'AxleBoxAcceleration message refused: {exc}')
             return
+        self.degrees.flat_wheelsets = set(self.detector.flat_wheelsets)
         self._send(self.degrees.on_block(block))
 
     def _on_track(self, msg: Any) -> None:
