@@ -135,3 +135,20 @@ def test_a_sweep_with_axle_box_sides_stores_them_after_the_usual_channels(refere
             np.testing.assert_array_equal(run.accel[:8], plain[spec.run_id])
             centre = 0.5 * (run.accel[8::2].astype(float) + run.accel[9::2])
             np.testing.assert_allclose(centre, run.accel[0:8:2], atol=1e-5 * np.abs(run.accel[0:8:2]).max())
+
+
+def test_a_run_with_a_wheel_flat_carries_its_impacts_on_that_wheelset(tmp_path):
+    """The flat recurs every revolution on its own wheelset: against the same run without it (its
+    twin is flat-free), that wheelset's vertical response grows most, its bogie partner's next
+    (through the bogie frame), the other bogie's little."""
+    sweep = {**TINY, 'name': 'tiny_flat', 'track': {'length_m': 12.0, 'defect_start_m': 1.0},
+             'defects': {'ca_mortar_disengagement': {'length_m': [0.65]}},
+             'wheel_flats': {'fraction': 1.0, 'length_mm': 60, 'depth_mm': 0.5, 'wheelsets': [3]}}
+    generate(SweepConfig.from_mapping(sweep), tmp_path / 'ds', shard_size=1, workers=1, progress=False)
+    with Dataset(tmp_path / 'ds') as ds:
+        i = next(k for k, s in enumerate(ds.specs) if s.defect is not None)
+        spec, run, twin = ds.specs[i], ds[i], ds[ds.twin_of(i)]
+        assert spec.wheel_flat['wheelset'] == 3 and ds.specs[ds.twin_of(i)].wheel_flat is None
+        vertical = [run.channels.index(f'wheelset_{w}/vertical') for w in (1, 2, 3, 4)]
+        gain = [np.std(run.accel[c] - twin.accel[c]) / np.std(twin.accel[c]) for c in vertical]
+    assert gain[2] > 1.5 * gain[3] and gain[3] > 3 * max(gain[0], gain[1]), gain

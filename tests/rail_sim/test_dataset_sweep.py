@@ -105,7 +105,8 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                                                      ('sweep_degree_ca_anywhere_test.yaml', 4, 2),
                                                      ('sweep_degree_ca_anywhere_test_large.yaml', 24, 6),
                                                      ('sweep_degree_fastener_sides.yaml', 42, 21),
-                                                     ('sweep_degree_fastener_settled.yaml', 42, 21)])
+                                                     ('sweep_degree_fastener_settled.yaml', 42, 21),
+                                                     ('sweep_degree_fastener_settled_flats.yaml', 42, 21)])
 def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per_class, speeds):
     from pathlib import Path
 
@@ -144,6 +145,14 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
             [(r.vehicle, r.speed_kmh, r.irregularity_seed, r.label) for r in sides]
         assert {r.track_length_m for r in runs} == {64.0}
         assert {r.defect['start_m'] - RUN_START_M for r in runs if r.defect} == {30.0}
+    if name == 'sweep_degree_fastener_settled_flats.yaml':  # the settled sweep, half its runs with a flat wheel
+        settled = expand(SweepConfig.from_file(path.with_name('sweep_degree_fastener_settled.yaml')))
+        assert [(r.vehicle, r.speed_kmh, r.irregularity_seed, r.noise_seed, r.defect) for r in runs] == \
+            [(r.vehicle, r.speed_kmh, r.irregularity_seed, r.noise_seed, r.defect) for r in settled]
+        flat = [r for r in runs if r.wheel_flat]
+        assert 1790 < len(flat) < 1990 and not any(r.wheel_flat for r in runs if r.defect is None)
+        assert {r.wheel_flat['wheelset'] for r in flat} == {1, 2, 3, 4}
+        assert {r.run_id for r in runs if not r.wheel_flat} <= {r.run_id for r in settled}
     if name == 'sweep_degree_fastener_one_rail.yaml':  # 2 vehicles x 21 speeds x 2 seeds x (15 x 2 rails + twin)
         assert len(runs) == 2604 and {r.defect['rail'] for r in runs if r.defect} == {'left', 'right'}
     if name == 'sweep_degree_corrugation_short.yaml':  # 2 vehicles x 13 speeds x 2 seeds x (7 x 2 + twin)
@@ -209,3 +218,47 @@ def test_axle_box_sides_are_a_sweep_option_that_leaves_sweeps_without_them_as_th
     assert RunSpec.from_dict(runs_sides[1].to_dict()) == runs_sides[1]
     with pytest.raises(ValueError, match='axle_box_sides: must be true or false'):
         SweepConfig.from_mapping({**base, 'axle_box_sides': 'yes'})
+
+
+def test_wheel_flats_put_a_seeded_flat_wheel_on_a_share_of_the_defective_runs_and_none_on_the_twins():
+    base = {'name': 'flats', 'vehicles': ['CRH3', 'CRH2'], 'psds': ['chinese_hsr'],
+            'speeds_kmh': [250, 300, 350], 'seeds_per_speed': 2, 'track': {'length_m': 40, 'defect_start_m': 6},
+            'defects': {'fastener_looseness': {'count': list(range(1, 16)), 'rail': ['left', 'right']}}}
+    plain = SweepConfig.from_mapping(base)
+    flats = SweepConfig.from_mapping({**base, 'wheel_flats': {
+        'fraction': 0.5, 'length_mm': {'low': 30, 'high': 80}, 'depth_mm': 0.08, 'wheelsets': [2, 3]}})
+    runs, flat_runs = expand(plain), expand(flats)
+    assert expand(flats) == flat_runs                                  # seeded
+    assert 'wheel_flats' not in plain.to_dict() and flats.config_hash() != plain.config_hash()
+    assert SweepConfig.from_mapping({**base, 'wheel_flats': None}).config_hash() == plain.config_hash()
+    # the same tracks, twins and noise; a flat changes a run's id only where it has one
+    for r, f in zip(runs, flat_runs):
+        assert (r.irregularity_seed, r.noise_seed, r.defect, r.twin) == (f.irregularity_seed, f.noise_seed,
+                                                                         f.defect, f.twin)
+        assert (r.run_id == f.run_id) == (f.wheel_flat is None)
+    assert not any(r.wheel_flat for r in flat_runs if r.defect is None)
+    drawn = [r.wheel_flat for r in flat_runs if r.wheel_flat]
+    n_defective = sum(r.defect is not None for r in flat_runs)           # 360
+    assert abs(len(drawn) - 0.5 * n_defective) < 3 * (0.25 * n_defective) ** 0.5   # binomial, 3 sigma
+    assert {d['wheelset'] for d in drawn} == {2, 3} and {d['side'] for d in drawn} == {'left', 'right'}
+    assert all(30 <= d['length_mm'] <= 80 and d['depth_mm'] == 0.08 for d in drawn)
+    # each is a valid simulator defect, and a run simulates it with its track defect
+    from rail_sim.defects import WheelFlat, parse_defect
+    with_flat = next(r for r in flat_runs if r.wheel_flat)
+    assert isinstance(parse_defect(with_flat.wheel_flat), WheelFlat)
+    assert [d['type'] for d in with_flat.simulation_defects()] == ['fastener_looseness', 'wheel_flat']
+    assert RunSpec.from_dict(with_flat.to_dict()) == with_flat
+    assert 'wheel_flat' not in runs[1].to_dict()
+
+
+@pytest.mark.parametrize('flats, message', [
+    ({'fraction': 0}, r'wheel_flats.fraction: must be in \(0, 1\]'),
+    ({'fraction': 1.5}, r'wheel_flats.fraction: must be in \(0, 1\]'),
+    ({'length_mm': {'low': 80, 'high': 30}}, r'wheel_flats.length_mm: must lie in \(0.0, 200.0\]'),
+    ({'depth_mm': {'low': 0.1}}, r"wheel_flats.depth_mm: a range needs exactly the fields \['high', 'low'\]"),
+    ({'wheelsets': [0]}, r'wheel_flats.wheelsets: expected an integer >= 1'),
+    ({'size': 3}, r"wheel_flats: unknown field\(s\) \['size'\]"),
+    ([1, 2], r'wheel_flats: expected a mapping')])
+def test_invalid_wheel_flats_name_the_field(flats, message):
+    with pytest.raises(ValueError, match=message):
+        SweepConfig.from_mapping({'name': 'x', 'wheel_flats': flats})

@@ -21,7 +21,7 @@ def simulate_run(spec: RunSpec) -> RunData:
     cfg = SimulationConfig(
         vehicle=spec.vehicle, speed_kmh=spec.speed_kmh, length_m=spec.track_length_m,
         start_m=RUN_START_M, psd=spec.psd, irregularity_seed=spec.irregularity_seed,
-        defects=(dict(spec.defect),) if spec.defect is not None else (),
+        defects=tuple(dict(d) for d in spec.simulation_defects()),
         rate_hz=spec.sampling_hz, noise_percent=spec.noise_percent, noise_seed=spec.noise_seed)
     res = simulate(cfg)
     nw = res.n_wheelsets

@@ -18,6 +18,20 @@ axle boxes (``wheelset_<i>/left/vertical``, ``wheelset_<i>/right/vertical``, aft
 ``wheelset_<i>/vertical`` and ``wheelset_<i>/lateral`` channels): one accelerometer per axle
 box, which sees a defect on one rail. The default (false) keeps the sweep's hash and its runs'
 manifest entries as they were.
+
+``wheel_flats`` puts a flat wheel on the running vehicle of a seeded share of the defective
+runs (a train in service may run with one while it meets a track defect; the degree models
+otherwise never see its impacts)::
+
+    wheel_flats: {fraction: 0.5, length_mm: {low: 30, high: 80}, depth_mm: {low: 0.05, high: 0.5},
+                  wheelsets: [1, 2, 3, 4]}
+
+Each defective run draws whether it has one (probability ``fraction``), the wheelset (from
+``wheelsets``), the side, the length and depth (uniform in the ranges, or the single value
+given) and the flat's phase on the wheel (uniform over a revolution), in the scenario format
+of :class:`rail_sim.defects.WheelFlat` (``RunSpec.wheel_flat``). The healthy twins never have
+one: they are the normal-condition reference of the track, as the features node's reference
+bag is. Without the field the sweep's hash and its runs are what they were.
 """
 from __future__ import annotations
 
@@ -74,6 +88,8 @@ class RunSpec:
     defect: Mapping[str, Any] | None = None
     twin: str | None = None
     axle_box_sides: bool = False
+    #: A flat wheel of the running vehicle (scenario-format ``wheel_flat`` mapping), or None.
+    wheel_flat: Mapping[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Return a JSON-serialisable dict."""
@@ -81,7 +97,15 @@ class RunSpec:
         d['defect'] = dict(self.defect) if self.defect is not None else None
         if not self.axle_box_sides:
             del d['axle_box_sides']   # the manifest entries of a sweep without them stay as they were
+        if self.wheel_flat is None:
+            del d['wheel_flat']
+        else:
+            d['wheel_flat'] = dict(self.wheel_flat)
         return d
+
+    def simulation_defects(self) -> tuple[Mapping[str, Any], ...]:
+        """The scenario-format defects the run simulates: its track defect and its wheel flat."""
+        return tuple(d for d in (self.defect, self.wheel_flat) if d is not None)
 
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> 'RunSpec':
@@ -111,6 +135,8 @@ class SweepConfig:
     axle_box_sides: bool = False
     defects: Mapping[str, Mapping[str, Any]] = field(
         default_factory=lambda: {k: dict(v) for k, v in _DEFAULT_DEFECTS.items()})
+    #: Flat wheels on a share of the defective runs (module notes; :func:`_wheel_flats`), or None.
+    wheel_flats: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         # Fill every defect type's unspecified parameters from the paper's defaults.
@@ -127,7 +153,8 @@ class SweepConfig:
     def from_mapping(m: Mapping[str, Any]) -> 'SweepConfig':
         """Build from a parsed SWEEP.yaml; errors name the field and the allowed values."""
         allowed = {'name', 'seed', 'vehicles', 'psds', 'speeds_kmh', 'seeds_per_speed',
-                   'sampling_hz', 'track', 'noise', 'healthy_twins', 'axle_box_sides', 'defects'}
+                   'sampling_hz', 'track', 'noise', 'healthy_twins', 'axle_box_sides', 'defects',
+                   'wheel_flats'}
         unknown = sorted(set(m) - allowed)
         if unknown:
             raise ValueError(f'sweep: unknown field(s) {unknown}; allowed: {sorted(allowed)}')
@@ -192,6 +219,8 @@ class SweepConfig:
                 if k not in DEFECT_TYPES:
                     raise ValueError(f'defects: {k!r} is not one of {list(DEFECT_TYPES)}')
             kw['defects'] = {k: dict(v or {}) for k, v in defects.items()}
+        if m.get('wheel_flats') is not None:
+            kw['wheel_flats'] = _wheel_flats(m['wheel_flats'])
         cfg = SweepConfig(**kw)
         last = cfg.defect_start_range_m[1] if cfg.defect_start_range_m else cfg.defect_start_m
         if last >= cfg.track_length_m:
@@ -218,6 +247,10 @@ class SweepConfig:
             del d['defect_start_range_m']  # the hash of a sweep with one start stays what it was
         else:
             d['defect_start_range_m'] = list(self.defect_start_range_m)
+        if self.wheel_flats is None:
+            del d['wheel_flats']           # the hash of a sweep without flats stays what it was
+        else:
+            d['wheel_flats'] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.wheel_flats.items()}
         return d
 
     def config_hash(self) -> str:
@@ -261,6 +294,55 @@ def _speeds(value: Any) -> tuple[float, ...]:
     if np.any(speeds < 30) or np.any(speeds > 400):
         raise ValueError(f'speeds_kmh: values must lie in [30, 400] km/h, got {speeds.tolist()}')
     return tuple(float(s) for s in speeds)
+
+
+def _range(value: Any, name: str, low: float, high: float) -> tuple[float, float]:
+    """``{low, high}`` or one number, within ``(low, high]``: returned as ``(lo, hi)``."""
+    if isinstance(value, Mapping):
+        bad = sorted(set(value) - {'low', 'high'})
+        if bad or not {'low', 'high'} <= set(value):
+            raise ValueError(f"{name}: a range needs exactly the fields ['high', 'low']; got {sorted(value)}")
+        lo, hi = float(value['low']), float(value['high'])
+    else:
+        lo = hi = float(value)
+    if not (low < lo <= hi <= high):
+        raise ValueError(f'{name}: must lie in ({low}, {high}] with low <= high; got {value!r}')
+    return lo, hi
+
+
+def _wheel_flats(value: Any) -> dict[str, Any]:
+    """Validate a sweep's ``wheel_flats`` (module notes); defaults fill what is not given."""
+    if not isinstance(value, Mapping):
+        raise ValueError(f'wheel_flats: expected a mapping, got {value!r}')
+    allowed = {'fraction', 'length_mm', 'depth_mm', 'wheelsets'}
+    bad = sorted(set(value) - allowed)
+    if bad:
+        raise ValueError(f'wheel_flats: unknown field(s) {bad}; allowed: {sorted(allowed)}')
+    fraction = float(value.get('fraction', 0.5))
+    if not 0 < fraction <= 1:
+        raise ValueError(f"wheel_flats.fraction: must be in (0, 1], got {value.get('fraction')!r}")
+    wheelsets = [_int(w, 'wheel_flats.wheelsets', minimum=1)
+                 for w in _list(value.get('wheelsets', [1, 2, 3, 4]), 'wheel_flats.wheelsets')]
+    return {'fraction': fraction,
+            'length_mm': _range(value.get('length_mm', {'low': 30.0, 'high': 80.0}), 'wheel_flats.length_mm', 0.0, 200.0),
+            'depth_mm': _range(value.get('depth_mm', {'low': 0.05, 'high': 0.5}), 'wheel_flats.depth_mm', 0.0, 10.0),
+            'wheelsets': tuple(sorted(set(wheelsets)))}
+
+
+#: Circumference over which a flat's phase is drawn, m (2 pi times the largest rolling radius
+#: the simulator accepts, 0.7 m: the phase recurs every revolution, so any wheel is covered).
+_FLAT_PHASE_RANGE_M = 2 * np.pi * 0.7
+
+
+def _draw_wheel_flat(rng: np.random.Generator, p: Mapping[str, Any]) -> dict[str, Any] | None:
+    """One defective run's flat wheel (scenario format), or None (probability ``1 - fraction``)."""
+    has, wheelset, side, length, depth, phase = (rng.random(), rng.integers(len(p['wheelsets'])), rng.random(),
+                                                 rng.uniform(*p['length_mm']), rng.uniform(*p['depth_mm']),
+                                                 rng.uniform(0.0, _FLAT_PHASE_RANGE_M))
+    if has >= p['fraction']:
+        return None
+    return {'type': 'wheel_flat', 'wheelset': int(p['wheelsets'][wheelset]), 'side': 'left' if side < 0.5 else 'right',
+            'length_mm': round(float(length), 2), 'depth_mm': round(float(depth), 4), 'phase_m': round(float(phase), 4)}
 
 
 #: Rails a corrugation or fastener defect of a sweep can be on.
@@ -335,6 +417,8 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
                     if cfg.defect_start_range_m is not None:
                         lo, hi = cfg.defect_start_range_m
                         starts = np.random.default_rng(child.spawn(1)[0]).uniform(lo, hi, len(levels))
+                    flat_rng = (np.random.default_rng(child.spawn(1)[0]) if cfg.wheel_flats is not None
+                                else None)  # spawned last: the draws above stay what they were
                     common = dict(vehicle=vehicle, psd=psd, speed_kmh=float(speed),
                                   irregularity_seed=irr_seed,
                                   track_length_m=cfg.track_length_m,
@@ -351,10 +435,15 @@ def expand(cfg: SweepConfig) -> list[RunSpec]:
                     for j, (label, degree, unit, defect) in enumerate(levels):
                         if starts is not None:
                             defect = {**defect, 'start_m': round(RUN_START_M + float(starts[j]), 3)}
+                        flat = {}
+                        if flat_rng is not None:
+                            drawn = _draw_wheel_flat(flat_rng, cfg.wheel_flats)
+                            flat = {'wheel_flat': drawn} if drawn is not None else {}
                         runs.append(RunSpec(
-                            run_id=_run_id({**common, 'defect': defect}), label=label,
+                            run_id=_run_id({**common, 'defect': defect, **flat}), label=label,
                             degree=degree, degree_unit=unit, defect=defect, twin=twin_id,
-                            noise_seed=int(noise_seeds[j + 1].generate_state(1)[0]), **common, **sides))
+                            noise_seed=int(noise_seeds[j + 1].generate_state(1)[0]), **common, **sides,
+                            **flat))
     return runs
 
 
