@@ -58,3 +58,10 @@ def test_bad_chunk_in_the_parameter_file_is_named(tmp_path, monkeypatch):
     msg = demo.cmd_demo(_args(tmp_path, params_file=p))
     assert isinstance(msg, str) and str(p) in msg and 'chunk_s' in msg
     assert not (tmp_path / 'bags').exists()
+
+
+def test_the_comparison_says_how_a_degree_treated_a_flat_wheelset():
+    assert demo._flat_note({'degree_confidence': 0.5}) == ''
+    assert demo._flat_note({'degree_flat_wheelsets_unreplaced': 1.0}) == ' [1 flat wheelset(s) read as they are]'
+    assert demo._flat_note({'degree_flat_wheelsets_replaced': 1.0, 'degree_wheelset_2_read_from': 1.0}) == \
+        ' [1 flat wheelset(s) read from a healthy one]'

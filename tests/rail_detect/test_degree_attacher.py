@@ -73,7 +73,7 @@ def test_a_degree_read_on_a_vehicle_with_a_flat_wheelset_says_how_it_read_that_w
     blocks, ref = stream
     est = DegreeEstimator.from_directory(None, flat_stand_in=stand_in)
     att = DegreeAttacher(est, ref)
-    att.flat_wheelsets = {2}                 # the detector judged wheelset 2 flat
+    assert att.set_flat_wheelsets({2}) == []   # the detector judged wheelset 2 flat (no degree yet)
     for b in blocks:
         att.on_block(b)
     d = att.on_report(_report('CRH3'))
@@ -88,7 +88,14 @@ def test_a_degree_read_on_a_vehicle_with_a_flat_wheelset_says_how_it_read_that_w
     healthy = DegreeAttacher(est, ref)     # no flat: no flat evidence
     for b in blocks:
         healthy.on_block(b)
-    assert not any('flat' in k for k in healthy.on_report(_report('CRH3')).evidence)
+    early = healthy.on_report(_report('CRH3'))
+    assert not any('flat' in k for k in early.evidence)
+    # a flat judged after the degree was read: the report comes again, the same degree, flagged
+    later = healthy.set_flat_wheelsets({2})
+    assert [(d.defect_id, d.degree) for d in later] == [('ca-1', early.degree)]
+    assert later[0].evidence['degree_flat_wheelsets_unreplaced'] == 1
+    assert healthy.set_flat_wheelsets({2}) == []                  # nothing new: nothing again
+    assert healthy.on_report(_report('CRH3')).evidence['degree_flat_wheelsets_unreplaced'] == 1
 
 
 def test_without_a_reference_reports_pass_unchanged(stream):

@@ -11,11 +11,13 @@ model's) and the model version. The stage-1 type confidence stays in ``confidenc
 model's class probability goes into the evidence as ``degree_confidence``, and the number of
 start-shifted reads it averaged as ``degree_reads`` (``DegreeEstimator`` start-shift averaging).
 
-The wheelsets the detector has judged flat (:attr:`DegreeAttacher.flat_wheelsets`, kept up to date
-by the node) are read from a healthy stand-in (``DegreeEstimator``, "A flat wheel on the running
-vehicle"); the evidence then says so: ``degree_flat_wheelsets_replaced`` (count) and
-``degree_wheelset_<n>_read_from`` (the stand-in's number), and ``degree_flat_wheelsets_unreplaced``
-where no healthy wheelset was left. A degree estimated before a flat was judged is not redone.
+The wheelsets the detector has judged flat (:meth:`DegreeAttacher.set_flat_wheelsets`, called by
+the node) go to the estimator (``DegreeEstimator``, "A flat wheel on the running vehicle"), and
+the evidence says how they were read: ``degree_flat_wheelsets_unreplaced`` (how many were read as
+they are), or, with the estimator's stand-in, ``degree_flat_wheelsets_replaced`` and
+``degree_wheelset_<n>_read_from`` (the stand-in's number). A flat wheel is there all along, but
+the detector judges it only after some revolutions: a degree read before is not read again, and
+its report is re-published with the flat wheelsets counted as read as they are.
 
 Where the defect starts
 -----------------------
@@ -75,8 +77,9 @@ class DegreeAttacher:
         self.blocks: deque[AccelerationBlock] = deque()
         self.pending: dict[str, _Pending] = {}
         self.estimates: dict[str, Any] = {}
-        #: Wheelset numbers (1-based) judged flat so far; the node copies the detector's.
+        #: Wheelset numbers (1-based) judged flat so far (:meth:`set_flat_wheelsets`).
         self.flat_wheelsets: set[int] = set()
+        self._reports: dict[str, Defect] = {}   # the stage-1 report each estimate was attached to
         self.failures = 0
         self.last_error = ''
 
@@ -90,12 +93,28 @@ class DegreeAttacher:
             self.blocks.popleft()
         return self._ready()
 
+    def set_flat_wheelsets(self, flat_wheelsets: Any) -> list[Defect]:
+        """Record the wheelsets (1-based) judged flat so far; returns the reports whose degree was
+        read before a newly judged one, updated to count it as read as it is."""
+        new = {int(w) for w in flat_wheelsets} - self.flat_wheelsets
+        if not new:
+            return []
+        self.flat_wheelsets |= new
+        out = []
+        for key, est in list(self.estimates.items()):
+            as_is = tuple(sorted(set(getattr(est, 'unreplaced_flat_wheelsets', ())) | new))
+            self.estimates[key] = est = replace(est, unreplaced_flat_wheelsets=as_is)
+            if key in self._reports:
+                out.append(self._with_degree(self._reports[key], est))
+        return out
+
     def on_report(self, report: Defect) -> Defect:
         """Register a stage-1 report; returns it with the degree already known, if any."""
         if report.defect_type not in DEGREE_TYPES or self.reference is None:
             return report
         known = self.estimates.get(report.defect_id)
         if known is not None:
+            self._reports[report.defect_id] = report
             return self._with_degree(report, known)
         try:
             start = self.defect_start_m(report)
@@ -155,6 +174,7 @@ class DegreeAttacher:
                 self.last_error = f'{key}: {exc}'
                 continue
             self.estimates[key] = est
+            self._reports[key] = p.report
             out.append(self._with_degree(p.report, est))
         return out
 

@@ -187,8 +187,8 @@ class DetectorNode(Node):
     # -- callbacks -----------------------------------------------------------------------
     def _publish(self, defects: list[Any]) -> None:
         if self.degrees is not None:
-            self.degrees.flat_wheelsets = set(self.detector.flat_wheelsets)
-            defects = [self.degrees.on_report(d) for d in defects]
+            updates = self.degrees.set_flat_wheelsets(self.detector.flat_wheelsets)
+            defects = [self.degrees.on_report(d) for d in defects] + updates
         self._send(defects)
 
     def _send(self, defects: list[Any]) -> None:
@@ -207,7 +207,6 @@ class DetectorNode(Node):
             self.bad_messages += 1
             self.get_logger().warning(f'AxleBoxAcceleration message refused: {exc}')
             return
-        self.degrees.flat_wheelsets = set(self.detector.flat_wheelsets)
         self._send(self.degrees.on_block(block))
 
     def _on_track(self, msg: Any) -> None:

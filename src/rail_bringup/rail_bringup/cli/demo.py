@@ -66,6 +66,15 @@ def add_parser(subparsers: Any) -> None:
     parser.set_defaults(func=cmd_demo)
 
 
+def _flat_note(evidence: dict[str, float]) -> str:
+    """How a degree read on a vehicle with a flat wheelset treated it ('' without one)."""
+    replaced = int(evidence.get('degree_flat_wheelsets_replaced', 0))
+    as_is = int(evidence.get('degree_flat_wheelsets_unreplaced', 0))
+    parts = [f'{replaced} flat wheelset(s) read from a healthy one'] if replaced else []
+    parts += [f'{as_is} flat wheelset(s) read as they are'] if as_is else []
+    return f' [{"; ".join(parts)}]' if parts else ''
+
+
 def _row(d: Any) -> str:
     from rail_msgs_py.mileage import format_mileage
     degree = '' if math.isnan(d.degree) else f'{d.degree:.3g} {d.degree_unit}'
@@ -448,6 +457,8 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
             depth = r.evidence.get('depth_estimate_mm') if r is not None else None
             if o.kind == 'hit' and depth is not None:
                 err += f', stage-1 depth estimate {depth:.3f} mm'
+            if o.kind == 'hit' and r is not None:
+                err += _flat_note(r.evidence)
             print(f'  {o.kind:<12} {what:<24} {where}{err}')
         print(f'  {score.hits} hit, {score.misses} missed, {score.false_alarms} false alarm, '
               f'{score.duplicates} duplicate')
