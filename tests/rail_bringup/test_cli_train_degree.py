@@ -286,3 +286,13 @@ def test_railmon_evaluate_warm_starts_its_stage2_models_and_the_report_names_the
     assert f"warm-started from `{versions[0]}`, `{versions[1]}`" in text
     msg = run("bad", 2e-3, "--degree-init-models", str(tmp_path / "nowhere"))
     assert isinstance(msg, str) and "nowhere" in msg and "stage2_ca_void_CRH3.pt" in msg
+
+
+def test_saved_models_can_be_read_per_wheel_flat_of_the_runs():
+    from rail_detect.degree_model_evaluation import _group_value
+    from rail_sim.dataset.sweep import expand
+
+    runs = expand(SweepConfig.from_mapping({**PAIR, "wheel_flats": {"fraction": 0.5}}))
+    values = {(r.wheel_flat is not None, _group_value(r, "wheel_flat")) for r in runs if r.defect}
+    assert values == {(True, "yes"), (False, "no")}
+    assert {_group_value(r, "length_m") for r in runs if r.defect} == {"1.3", "3.25"}

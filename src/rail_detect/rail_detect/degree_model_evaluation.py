@@ -40,6 +40,13 @@ def _summary(y: np.ndarray, pred: np.ndarray, defect: str) -> dict[str, Any]:
     return {**met, "within_one_class": within, "mean_abs_error": mae, "mean_signed_error": bias}
 
 
+def _group_value(spec: Any, group_by: str) -> str:
+    """A run's value of ``group_by``: a field of its defect mapping, or whether it has a wheel flat."""
+    if group_by == "wheel_flat":
+        return "yes" if getattr(spec, "wheel_flat", None) else "no"
+    return str((spec.defect or {}).get(group_by, "-"))
+
+
 def shift_averaged_labels(model: Callable[[torch.Tensor], torch.Tensor], data: DegreeData, offsets: np.ndarray,
                           shifts: np.ndarray, batch_size: int = 128) -> np.ndarray:
     """Labels ``(N,)`` from the class probabilities averaged over crops of ``data`` at
@@ -74,8 +81,9 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
     workers : int
         Processes for building the inputs.
     group_by : str, optional
-        A field of the runs' defect mappings (``rail``, ``wavelength_m``, ...): each model's
-        figures also per value of it, under ``"groups"``.
+        A field of the runs' defect mappings (``rail``, ``wavelength_m``, ...), or ``wheel_flat``
+        (the run's vehicle has a flat wheel: ``yes`` / ``no``): each model's figures also per value
+        of it, under ``"groups"``.
     defects : iterable of str, optional
         Only the models of these defect types (``corrugation``, ``fastener_looseness``,
         ``ca_void``); default every model.
@@ -146,8 +154,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
                "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist())),
                "start_shifts_m": list(shifts)}
         if group_by:
-            values = np.array([str((spec.defect or {}).get(group_by, "-"))
-                               for _, spec in runs_of(dataset_dir, data.run_id)])
+            values = np.array([_group_value(spec, group_by) for _, spec in runs_of(dataset_dir, data.run_id)])
             row["groups"] = {v: _summary(data.y[values == v], pred[values == v], m.defect)
                              for v in sorted(set(values))}
         models[m.path.name] = row

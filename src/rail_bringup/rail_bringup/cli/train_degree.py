@@ -336,7 +336,8 @@ def add_degree_evaluate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--degree-all-speeds", action="store_true",
                    help="with --degree-models: every run, not only those at --degree-test-speeds")
     p.add_argument("--degree-group-by", default=None, metavar="FIELD",
-                   help="with --degree-models: also per value of this defect field (e.g. rail, wavelength_m)")
+                   help="with --degree-models: also per value of this defect field (e.g. rail, wavelength_m), "
+                        "or wheel_flat (whether the run's vehicle has a flat wheel)")
     p.add_argument("--degree-start-jitter", type=float, default=0.0, metavar="M",
                    help="with --degree-models: read each run with its span start drawn within +-M m of the exact "
                         "one, as a stage-1 span start gives it (default 0: exact)")
