@@ -101,7 +101,8 @@ class DegreeEstimate:
         ``(flat, stand_in)`` wheelset numbers (1-based): the flat wheelset's rows were read from the
         stand-in's (module notes, "A flat wheel on the running vehicle").
     unreplaced_flat_wheelsets : tuple of int
-        Flat wheelsets (1-based) read as they are, for want of a healthy one.
+        Flat wheelsets (1-based) read as they are: the stand-in is off, or no healthy wheelset
+        was left.
     """
 
     defect: str
