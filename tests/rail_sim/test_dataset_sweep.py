@@ -103,6 +103,7 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                                                      ('sweep_degree_corrugation_short.yaml', 26, 13),
                                                      ('sweep_degree_ca_anywhere.yaml', 84, 21),
                                                      ('sweep_degree_ca_anywhere_test.yaml', 4, 2),
+                                                     ('sweep_degree_ca_anywhere_test_flats.yaml', 4, 2),
                                                      ('sweep_degree_ca_anywhere_test_large.yaml', 24, 6),
                                                      ('sweep_degree_fastener_sides.yaml', 42, 21),
                                                      ('sweep_degree_fastener_settled.yaml', 42, 21),
@@ -126,8 +127,14 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
     if name.startswith('sweep_degree_ca_anywhere'):  # voids over one slab pitch, 3.5 m into slab 5 to slab 6
         starts = [r.defect['start_m'] for r in runs if r.defect]
         assert len(runs) == {'sweep_degree_ca_anywhere.yaml': 3528, 'sweep_degree_ca_anywhere_test.yaml': 168,
+                             'sweep_degree_ca_anywhere_test_flats.yaml': 168,
                              'sweep_degree_ca_anywhere_test_large.yaml': 1008}[name]
         assert 36.0 <= min(starts) < 36.5 and 42.0 < max(starts) <= 42.5
+    if name == 'sweep_degree_ca_anywhere_test_flats.yaml':  # the CA test sweep, half its runs with a flat wheel
+        test = expand(SweepConfig.from_file(path.with_name('sweep_degree_ca_anywhere_test.yaml')))
+        assert [(r.irregularity_seed, r.noise_seed, r.defect) for r in runs] == \
+            [(r.irregularity_seed, r.noise_seed, r.defect) for r in test]
+        assert 50 < sum(r.wheel_flat is not None for r in runs) < 110
     if name == 'sweep_degree_ca_anywhere_test_large.yaml':  # only speeds the training split never sees
         trained = {r.speed_kmh for r in expand(SweepConfig.from_file(path.with_name('sweep_degree_ca_anywhere.yaml')))}
         assert {r.speed_kmh for r in runs} & (trained - {275.0, 325.0}) == set()
