@@ -104,6 +104,7 @@ def test_the_plan_does_not_depend_on_the_order_of_the_defect_mapping():
                                                      ('sweep_degree_ca_anywhere.yaml', 84, 21),
                                                      ('sweep_degree_ca_anywhere_test.yaml', 4, 2),
                                                      ('sweep_degree_ca_anywhere_test_flats.yaml', 4, 2),
+                                                     ('sweep_degree_corrugation_test_flats.yaml', 4, 2),
                                                      ('sweep_degree_ca_anywhere_test_large.yaml', 24, 6),
                                                      ('sweep_degree_fastener_sides.yaml', 42, 21),
                                                      ('sweep_degree_fastener_settled.yaml', 42, 21),
@@ -135,6 +136,11 @@ def test_the_shipped_degree_sweeps_have_the_runs_their_headers_promise(name, per
         assert [(r.irregularity_seed, r.noise_seed, r.defect) for r in runs] == \
             [(r.irregularity_seed, r.noise_seed, r.defect) for r in test]
         assert 50 < sum(r.wheel_flat is not None for r in runs) < 110
+    if name == 'sweep_degree_corrugation_test_flats.yaml':  # held-out speeds, new tracks, half with a flat
+        train = expand(SweepConfig.from_file(path.with_name('sweep_degree_corrugation.yaml')))
+        assert len(runs) == 232 and {r.speed_kmh for r in runs} == {275.0, 325.0}
+        assert {r.irregularity_seed for r in runs}.isdisjoint({r.irregularity_seed for r in train})
+        assert 80 < sum(r.wheel_flat is not None for r in runs) < 145
     if name == 'sweep_degree_ca_anywhere_test_large.yaml':  # only speeds the training split never sees
         trained = {r.speed_kmh for r in expand(SweepConfig.from_file(path.with_name('sweep_degree_ca_anywhere.yaml')))}
         assert {r.speed_kmh for r in runs} & (trained - {275.0, 325.0}) == set()
