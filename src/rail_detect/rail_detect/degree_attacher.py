@@ -102,7 +102,7 @@ class DegreeAttacher:
         self.flat_wheelsets |= new
         out = []
         for key, est in list(self.estimates.items()):
-            as_is = tuple(sorted(set(getattr(est, 'unreplaced_flat_wheelsets', ())) | new))
+            as_is = tuple(sorted(set(est.unreplaced_flat_wheelsets) | new))
             self.estimates[key] = est = replace(est, unreplaced_flat_wheelsets=as_is)
             if key in self._reports:
                 out.append(self._with_degree(self._reports[key], est))
@@ -183,8 +183,7 @@ class DegreeAttacher:
         unit = {'mm': 'mm', 'count': 'count', 'm': 'm'}.get(est.unit, '')
         evidence = {**report.evidence, 'degree_confidence': float(est.confidence),
                     'degree_reads': float(len(est.start_shifts_m))}
-        subs = getattr(est, 'substituted_wheelsets', ())
-        unreplaced = getattr(est, 'unreplaced_flat_wheelsets', ())
+        subs, unreplaced = est.substituted_wheelsets, est.unreplaced_flat_wheelsets
         if subs:
             evidence['degree_flat_wheelsets_replaced'] = float(len(subs))
             evidence.update({f'degree_wheelset_{flat}_read_from': float(stand_in) for flat, stand_in in subs})

@@ -335,7 +335,9 @@ _FLAT_PHASE_RANGE_M = 2 * np.pi * 0.7
 
 
 def _draw_wheel_flat(rng: np.random.Generator, p: Mapping[str, Any]) -> dict[str, Any] | None:
-    """One defective run's flat wheel (scenario format), or None (probability ``1 - fraction``)."""
+    """One defective run's flat wheel (scenario format), or None (probability ``1 - fraction``).
+
+    Every value is drawn either way, so whether one run has a flat never shifts the next run's draws."""
     has, wheelset, side, length, depth, phase = (rng.random(), rng.integers(len(p['wheelsets'])), rng.random(),
                                                  rng.uniform(*p['length_mm']), rng.uniform(*p['depth_mm']),
                                                  rng.uniform(0.0, _FLAT_PHASE_RANGE_M))
