@@ -166,3 +166,50 @@ def test_a_support_defect_is_read_from_the_middle_of_its_first_window(defect, tr
     assert d.evidence['degree_reads'] == 1  # the default: one read
     with pytest.raises(ValueError, match="window_length_m"):
         DegreeAttacher(DegreeEstimator.from_directory(None), ref, window_length_m=0.0)
+
+
+@pytest.fixture(scope='module')
+def with_flat_model(tmp_path_factory):
+    """The shipped models and a copy of the shipped CRH3 CA model marked as trained with wheel flats
+    (same weights, so it reads the same degree; its own file, so its own model version)."""
+    from dataclasses import replace
+
+    from rail_detect.degree_estimator import default_model_dir
+    from rail_detect.model_store import load_torch_model, save_torch_model
+
+    d = tmp_path_factory.mktemp('flat_models')
+    for f in default_model_dir().glob('stage*.pt'):
+        (d / f.name).symlink_to(f)
+    model, meta = load_torch_model(default_model_dir() / 'stage2_ca_void_CRH3.pt')
+    save_torch_model(d / 'stage2_ca_void_CRH3_wheel_flat.pt', model,
+                     replace(meta, extra={**meta.extra, 'wheel_flat_runs': 1}))
+    return d
+
+
+def test_a_degree_read_before_the_flat_was_judged_is_read_again_with_the_flat_trained_model(stream, with_flat_model):
+    blocks, ref = stream
+    est = DegreeEstimator.from_directory(with_flat_model)
+    att = DegreeAttacher(est, ref)
+    for b in blocks:
+        att.on_block(b)
+    early = att.on_report(_report('CRH3'))
+    assert early.model_version.startswith('stage2_ca_void_CRH3@') and 'degree_flat_model' not in early.evidence
+    [again] = att.set_flat_wheelsets({2})
+    assert again.model_version.startswith('stage2_ca_void_CRH3_wheel_flat@')
+    assert again.evidence['degree_flat_model'] == 1 and again.evidence['degree_flat_wheelsets_unreplaced'] == 1
+    assert again.degree == early.degree          # same weights, same span: the span was read again right
+    assert again.evidence['degree_confidence'] == pytest.approx(early.evidence['degree_confidence'], rel=1e-5)
+    # judged flat before the report: the flat-trained model from the start
+    first = DegreeAttacher(est, ref)
+    first.set_flat_wheelsets({2})
+    for b in blocks:
+        first.on_block(b)
+    assert first.on_report(_report('CRH3')).evidence['degree_flat_model'] == 1
+    # a span that has left the buffer cannot be read again: the report only says the wheelset is flat
+    short = DegreeAttacher(est, ref, buffer_m=40.0)   # holds the span once, not at the end
+    short.on_report(_report('CRH3'))
+    done = [d for b in blocks for d in short.on_block(b)]
+    assert len(done) == 1 and short.failures == 0, short.last_error
+    [flagged] = short.set_flat_wheelsets({2})
+    assert flagged.model_version == done[0].model_version and 'degree_flat_model' not in flagged.evidence
+    assert flagged.evidence['degree_flat_wheelsets_unreplaced'] == 1

@@ -454,3 +454,47 @@ def test_a_flat_wheelset_is_read_from_its_stand_in_so_its_impacts_never_reach_th
     assert np.abs(x_off[1] - clean[1]).max() > 1.0
     e_off = off.estimate("ca_void", start, flat_blocks, ref, twin.speed_mps, flat_wheelsets=[2])
     assert e_off.substituted_wheelsets == () and e_off.unreplaced_flat_wheelsets == (2,)
+
+
+def _flat_trained(meta, runs: int = 1):
+    """Metadata that says the model learnt from ``runs`` training runs with a flat wheel."""
+    return replace(meta, extra={**meta.extra, "wheel_flat_runs": runs})
+
+
+def test_a_model_trained_with_wheel_flats_reads_only_a_vehicle_with_a_flat_wheelset(tiny_dataset, model_dir, tmp_path):
+    import shutil
+
+    out, d, m2, m3 = model_dir
+    for f in ("stage2_ca_void_CRH3.pt", "stage3_ca_void_CRH3_to_CRH2.pt"):
+        shutil.copy(out / f, tmp_path / f)
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    meta = stage2_metadata(m3, d, "CRH3", {}, st)
+    assert meta.extra["wheel_flat_runs"] == 0          # the tiny sweep has no flat wheels
+    save_torch_model(tmp_path / "stage2_ca_void_CRH3_wheel_flat.pt", m3, _flat_trained(meta))
+    est = DegreeEstimator.from_directory(tmp_path)
+    clean, flat = "stage2_ca_void_CRH3.pt", "stage2_ca_void_CRH3_wheel_flat.pt"
+    assert est.choose("ca_void", "CRH3")[0].path.name == clean
+    assert est.choose("ca_void", "CRH3", flat_wheelsets=[2])[0].path.name == flat
+    assert est.choose("ca_void", "CRH3", flat_wheelsets=[5])[0].path.name == clean   # beyond the 4 it reads
+    assert est.choose("ca_void", "CRH2", flat_wheelsets=[2])[0].path.name == "stage3_ca_void_CRH3_to_CRH2.pt"
+    off = DegreeEstimator.from_directory(tmp_path, flat_models=False)
+    assert off.choose("ca_void", "CRH3", flat_wheelsets=[2])[0].path.name == clean
+    # the flat-trained model reads the flat wheelset as it is, as it learnt, even with the stand-in on
+    run, spec, twin = _ca_run(tiny_dataset)
+    start = spec.defect["start_m"]
+    blocks, ref = _blocks(run, 250, "CRH3"), _reference(twin, start - 1.0, 8.0)
+    for e_est in (est, DegreeEstimator.from_directory(tmp_path, flat_stand_in=True)):
+        e = e_est.estimate("ca_void", start, blocks, ref, twin.speed_mps, flat_wheelsets=[2])
+        assert e.flat_model and e.model_version.startswith("stage2_ca_void_CRH3_wheel_flat@")
+        assert e.substituted_wheelsets == () and e.unreplaced_flat_wheelsets == (2,)
+        j = int(np.flatnonzero(d.run_id == spec.run_id)[0])
+        with torch.no_grad():
+            p = torch.softmax(m3(torch.as_tensor(d.X[j:j + 1])), 1)[0].numpy()
+        assert e.label == int(p.argmax()) and e.confidence == pytest.approx(float(p.max()), rel=1e-4)
+    e = est.estimate("ca_void", start, blocks, ref, twin.speed_mps)
+    assert not e.flat_model and e.model_version.startswith("stage2_ca_void_CRH3@")
+    # a directory of flat-trained models only: they are all there is, so a clean vehicle gets them
+    only = tmp_path / "only"
+    only.mkdir()
+    shutil.copy(tmp_path / flat, only / flat)
+    assert DegreeEstimator.from_directory(only).choose("ca_void", "CRH3")[0].path.name == flat

@@ -125,8 +125,15 @@ def test_the_flat_wheelset_stand_in_is_off_unless_the_parameter_turns_it_on(ros,
 
     det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir))])
     assert det.degrees.estimator.flat_stand_in is False
+    assert det.degrees.estimator.flat_models is True   # flat-trained models on a vehicle judged flat
     det.destroy_node()
     det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
-                                            Parameter('degree_flat_stand_in', value=True)])
-    assert det.degrees.estimator.flat_stand_in is True
+                                            Parameter('degree_flat_stand_in', value=True),
+                                            Parameter('degree_flat_models', value=False)])
+    assert det.degrees.estimator.flat_stand_in is True and det.degrees.estimator.flat_models is False
     det.destroy_node()
+    from rclpy.exceptions import InvalidParameterTypeException
+
+    with pytest.raises(InvalidParameterTypeException, match="degree_flat_models"):   # rclpy checks the type
+        DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
+                                          Parameter('degree_flat_models', value='yes')])

@@ -12,12 +12,15 @@ model's class probability goes into the evidence as ``degree_confidence``, and t
 start-shifted reads it averaged as ``degree_reads`` (``DegreeEstimator`` start-shift averaging).
 
 The wheelsets the detector has judged flat (:meth:`DegreeAttacher.set_flat_wheelsets`, called by
-the node) go to the estimator (``DegreeEstimator``, "A flat wheel on the running vehicle"), and
-the evidence says how they were read: ``degree_flat_wheelsets_unreplaced`` (how many were read as
-they are), or, with the estimator's stand-in, ``degree_flat_wheelsets_replaced`` and
-``degree_wheelset_<n>_read_from`` (the stand-in's number). A flat wheel is there all along, but
-the detector judges it only after some revolutions: a degree read before is not read again, and
-its report is re-published with the flat wheelsets counted as read as they are.
+the node) go to the estimator (``DegreeEstimator``, "A flat wheel on the running vehicle"), which
+then reads with a model trained on runs with wheel flats where it has one (evidence
+``degree_flat_model`` = 1), and the evidence says how the flat wheelsets were read:
+``degree_flat_wheelsets_unreplaced`` (how many were read as they are), or, with the estimator's
+stand-in, ``degree_flat_wheelsets_replaced`` and ``degree_wheelset_<n>_read_from`` (the
+stand-in's number). A flat wheel is there all along, but the detector judges it only after some
+revolutions. A degree read before is read again when the estimator would now choose another model
+and the span is still in the buffer; otherwise its report is re-published with the flat
+wheelsets counted as read as they are.
 
 Where the defect starts
 -----------------------
@@ -80,6 +83,7 @@ class DegreeAttacher:
         #: Wheelset numbers (1-based) judged flat so far (:meth:`set_flat_wheelsets`).
         self.flat_wheelsets: set[int] = set()
         self._reports: dict[str, Defect] = {}   # the stage-1 report each estimate was attached to
+        self._read: dict[str, _Pending] = {}     # where each estimate's span was read
         self.failures = 0
         self.last_error = ''
 
@@ -100,13 +104,51 @@ class DegreeAttacher:
         if not new:
             return []
         self.flat_wheelsets |= new
+        for key, p in list(self.pending.items()):  # the model chosen for a waiting span may change
+            try:
+                start = self.defect_start_m(p.report)
+                span = self.estimator.span_of(p.report.defect_type, start, p.report.vehicle_type,
+                                              self._axle_box_sides(), sorted(self.flat_wheelsets))
+            except ValueError as exc:
+                self.last_error = f'{key}: {exc}'
+                continue
+            self.pending[key] = _Pending(p.report, span, start)
         out = []
         for key, est in list(self.estimates.items()):
-            as_is = tuple(sorted(set(est.unreplaced_flat_wheelsets) | new))
-            self.estimates[key] = est = replace(est, unreplaced_flat_wheelsets=as_is)
+            again = self._read_again(key, est)
+            if again is None:
+                as_is = tuple(sorted(set(est.unreplaced_flat_wheelsets) | new))
+                self.estimates[key] = est = replace(est, unreplaced_flat_wheelsets=as_is)
+            else:
+                self.estimates[key] = est = again
             if key in self._reports:
                 out.append(self._with_degree(self._reports[key], est))
         return out
+
+    def _read_again(self, key: str, est: Any) -> Any | None:
+        """The estimate of an earlier span with the flat wheelsets known now, when the estimator
+        chooses another model for it and the span is still buffered; else None."""
+        p = self._read.get(key)
+        if p is None:
+            return None
+        flat = sorted(self.flat_wheelsets)
+        try:
+            model, _, _ = self.estimator.choose(p.report.defect_type, p.report.vehicle_type,
+                                                self._axle_box_sides(), flat)
+            if model.version == est.model_version:
+                return None
+            start = self.defect_start_m(p.report)
+            span = self.estimator.span_of(p.report.defect_type, start, p.report.vehicle_type,
+                                          self._axle_box_sides(), flat)
+            if not self._covered(span):
+                return None
+            again = self.estimator.estimate(p.report.defect_type, start, list(self.blocks), self.reference,
+                                            vehicle_type=p.report.vehicle_type or None, flat_wheelsets=flat)
+        except ValueError as exc:
+            self.last_error = f'{key}: {exc}'
+            return None
+        self._read[key] = _Pending(p.report, span, start)
+        return again
 
     def on_report(self, report: Defect) -> Defect:
         """Register a stage-1 report; returns it with the degree already known, if any."""
@@ -118,7 +160,8 @@ class DegreeAttacher:
             return self._with_degree(report, known)
         try:
             start = self.defect_start_m(report)
-            span = self.estimator.span_of(report.defect_type, start, report.vehicle_type, self._axle_box_sides())
+            span = self.estimator.span_of(report.defect_type, start, report.vehicle_type, self._axle_box_sides(),
+                                          sorted(self.flat_wheelsets))
         except ValueError as exc:  # no model for this defect type
             self.last_error = str(exc)
             return report
@@ -140,7 +183,8 @@ class DegreeAttacher:
         """Defect start the degree model is given for a report, m (see "Where the defect starts")."""
         start = float(report.mileage_start_m)
         if report.defect_type in WINDOWED_TYPES and \
-                self.estimator.start_jitter_of(report.defect_type, report.vehicle_type, self._axle_box_sides()) > 0:
+                self.estimator.start_jitter_of(report.defect_type, report.vehicle_type, self._axle_box_sides(),
+                                               sorted(self.flat_wheelsets)) > 0:
             start += 0.5 * self.window_length_m
         return start
 
@@ -175,6 +219,7 @@ class DegreeAttacher:
                 continue
             self.estimates[key] = est
             self._reports[key] = p.report
+            self._read[key] = p
             out.append(self._with_degree(p.report, est))
         return out
 
@@ -189,5 +234,7 @@ class DegreeAttacher:
             evidence.update({f'degree_wheelset_{flat}_read_from': float(stand_in) for flat, stand_in in subs})
         if unreplaced:
             evidence['degree_flat_wheelsets_unreplaced'] = float(len(unreplaced))
+        if getattr(est, 'flat_model', False):
+            evidence['degree_flat_model'] = 1.0
         return replace(report, degree=float(est.degree), degree_unit=unit, stage=est.stage,
                        model_version=est.model_version, evidence=evidence)

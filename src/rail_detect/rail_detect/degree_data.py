@@ -80,6 +80,7 @@ __all__ = [
     "dataset_dirs",
     "runs_of",
     "held_out_split",
+    "wheel_flat_runs",
 ]
 
 #: Dataset label (RunSpec.label) -> degree model key (degree_classes.DEGREE_CLASSES).
@@ -600,6 +601,16 @@ def runs_of(dataset_dir: str | Path | Sequence[str | Path], run_ids: Iterable[st
     if missing:
         raise ValueError(f"runs {missing[:3]} are in none of the datasets {dataset_dirs(dataset_dir)}")
     return [where[r] for r in ids]
+
+
+def wheel_flat_runs(dataset_dir: str | Path | Sequence[str | Path], run_ids: Iterable[str]) -> int:
+    """How many of the runs ``run_ids`` had a flat wheel on the running vehicle (``RunSpec.wheel_flat``).
+
+    A degree model records this count of its training runs (metadata ``extra.wheel_flat_runs``);
+    the estimator reads a vehicle judged to have a flat wheel with a model trained on such runs,
+    where there is one (``DegreeEstimator``, "A flat wheel on the running vehicle").
+    """
+    return sum(1 for _, spec in runs_of(dataset_dir, run_ids) if getattr(spec, "wheel_flat", None))
 
 
 def concat_degree_data(parts: Sequence[DegreeData]) -> DegreeData:

@@ -5,7 +5,8 @@ After stage 1 reports a defect type over a span of track, :class:`DegreeEstimato
 1. picks the model: the stage-2 model of that defect type trained on the running vehicle type
    (``stage="resnet"``); if there is none, the stage-3 model adapted *to* that vehicle type
    (``stage="transfer"``); failing both, a stage-2 model of another vehicle (``stage="resnet"``,
-   ``vehicle_mismatch=True``);
+   ``vehicle_mismatch=True``). On a vehicle with a wheelset judged flat, a model trained on runs
+   with wheel flats is preferred within each of those steps, and used nowhere else (below);
 2. cuts the model's span (``span_length_m`` of its metadata, starting ``span_before_m`` ahead of
    the defect start, with the margins its training inputs were built with) from the buffered
    :class:`~rail_msgs_py.codecs.AccelerationBlock` records of every wheelset in passage order,
@@ -32,6 +33,13 @@ over the same span. The estimate lists the substitutions it made, or the flat wh
 as they are. The stand-in is off by default (``flat_stand_in``): with the shipped models it read
 fewer fastener and CA degrees of runs with a flat than reading the flat wheelset as it is (20
 against 23 exact of 48, README_degree "A flat wheel on the running vehicle").
+
+What does help is a model that learnt from runs with a flat wheel (metadata
+``extra.wheel_flat_runs`` > 0, :func:`~rail_detect.degree_data.wheel_flat_runs`; the shipped
+``*_wheel_flat.pt`` files). Such a model is chosen only when ``flat_wheelsets`` is not empty
+(``flat_models``, default True), and it reads the flat wheelset as it is, as it was trained (no
+stand-in). A vehicle without a flat wheelset gets the same model as if those files were absent,
+because a flat-trained model reads clean runs worse (README_degree).
 
 No rclpy here; the node passes blocks and gets a dataclass back.
 """
@@ -101,8 +109,10 @@ class DegreeEstimate:
         ``(flat, stand_in)`` wheelset numbers (1-based): the flat wheelset's rows were read from the
         stand-in's (module notes, "A flat wheel on the running vehicle").
     unreplaced_flat_wheelsets : tuple of int
-        Flat wheelsets (1-based) read as they are: the stand-in is off, or no healthy wheelset
-        was left.
+        Flat wheelsets (1-based) read as they are: the stand-in is off, the model was trained with
+        wheel flats, or no healthy wheelset was left.
+    flat_model : bool
+        The model was trained on runs with wheel flats (chosen because a wheelset was judged flat).
     """
 
     defect: str
@@ -120,6 +130,7 @@ class DegreeEstimate:
     start_shifts_m: tuple[float, ...] = (0.0,)
     substituted_wheelsets: tuple[tuple[int, int], ...] = ()
     unreplaced_flat_wheelsets: tuple[int, ...] = ()
+    flat_model: bool = False
 
 
 @dataclass
@@ -149,6 +160,11 @@ class DegreeModel:
     @property
     def defect(self) -> str:
         return self.metadata.model_kind.split("/", 1)[1]
+
+    @property
+    def trained_with_wheel_flats(self) -> bool:
+        """The training runs included runs with a flat wheel (metadata ``extra.wheel_flat_runs`` > 0)."""
+        return int(self.metadata.extra.get("wheel_flat_runs", 0) or 0) > 0
 
     @property
     def version(self) -> str:
@@ -300,13 +316,17 @@ class DegreeEstimator:
         Models trained on exact starts always read once.
     flat_stand_in : bool, default False
         Read the wheelsets given as flat from a healthy stand-in (module notes); False reads them
-        as they are (the estimate still lists them, ``unreplaced_flat_wheelsets``).
+        as they are (the estimate still lists them, ``unreplaced_flat_wheelsets``). Never applied
+        to a model trained with wheel flats.
+    flat_models : bool, default True
+        On a vehicle with a wheelset given as flat, prefer a model trained with wheel flats
+        (module notes). False: such models are never used.
     """
 
     def __init__(self, model_paths: Iterable[str | Path], span_before_m: float | None = None,
                  stage2_vehicles: Iterable[str] | None = None,
                  start_shifts_m: Mapping[str, Sequence[float]] | Sequence[float] | None = None,
-                 flat_stand_in: bool = False) -> None:
+                 flat_stand_in: bool = False, flat_models: bool = True) -> None:
         self.models: list[DegreeModel] = []
         for p in model_paths:
             model, meta = load_torch_model(p)
@@ -317,6 +337,7 @@ class DegreeEstimator:
             raise ValueError("model_paths must name at least one degree model file")
         self.span_before_m = None if span_before_m is None else float(span_before_m)
         self.flat_stand_in = bool(flat_stand_in)
+        self.flat_models = bool(flat_models)
         self._gains: dict[Path, Any] = {}  # model path -> CorrugationGain, parsed on first use
         self.start_shifts_m = self._shift_table(start_shifts_m)
         if stage2_vehicles is not None:
@@ -352,10 +373,13 @@ class DegreeEstimator:
                              f"+-{cfg.start_jitter_m:g} m, the start uncertainty {m.path.name} was trained for")
         return shifts
 
-    def stand_ins(self, flat_wheelsets: Iterable[int], n_wheelsets: int) -> dict[int, int]:
+    def stand_ins(self, flat_wheelsets: Iterable[int], n_wheelsets: int,
+                  model: DegreeModel | None = None) -> dict[int, int]:
         """``{flat: stand_in}`` (1-based) this estimator reads (:func:`flat_substitutes`; none when
-        ``flat_stand_in`` is off)."""
-        return flat_substitutes(flat_wheelsets, n_wheelsets) if self.flat_stand_in else {}
+        ``flat_stand_in`` is off or ``model`` was trained with wheel flats)."""
+        if not self.flat_stand_in or (model is not None and model.trained_with_wheel_flats):
+            return {}
+        return flat_substitutes(flat_wheelsets, n_wheelsets)
 
     @classmethod
     def from_directory(cls, directory: str | Path | None = None, **kwargs: Any) -> "DegreeEstimator":
@@ -380,12 +404,15 @@ class DegreeEstimator:
         """True for a model whose inputs carry the axle boxes' side channels (``span.side_channels``)."""
         return bool(m.metadata.extra.get("span", {}).get("side_channels", False))
 
-    def select(self, defect: str, vehicle_type: str, axle_box_sides: bool = False) -> tuple[DegreeModel, str, bool]:
+    def select(self, defect: str, vehicle_type: str, axle_box_sides: bool = False,
+               wheel_flat: bool = False) -> tuple[DegreeModel, str, bool]:
         """``(model, stage name, vehicle_mismatch)`` for a defect type on a vehicle type.
 
         ``axle_box_sides``: the stream has one sensor per axle box. Then a model that reads the side
         channels is preferred over one that does not (within the same stage and vehicle); without
-        sides such models are not used.
+        sides such models are not used. ``wheel_flat``: a wheelset of the running vehicle is judged
+        flat. Then a model trained with wheel flats is preferred (within the same stage and
+        vehicle, ``flat_models``); otherwise such models are used only where no other is left.
         """
         key = self.defect_key(defect)
         of_type = [m for m in self.models if m.defect == key]
@@ -395,7 +422,12 @@ class DegreeEstimator:
         if not of_type:
             raise ValueError(f"the degree models of {key!r} read the axle boxes' side channels; the stream has "
                              f"one sensor per wheelset")
-        of_type.sort(key=lambda m: not self.reads_axle_box_sides(m))   # stable: side models first
+        use_flat = wheel_flat and self.flat_models
+        if not use_flat:
+            clean = [m for m in of_type if not m.trained_with_wheel_flats]
+            of_type = clean or of_type
+        # stable: side models first, then (on a vehicle with a flat) the flat-trained ones
+        of_type.sort(key=lambda m: (not self.reads_axle_box_sides(m), not (use_flat and m.trained_with_wheel_flats)))
         for stage, name in ((2, "resnet"), (3, "transfer")):
             for m in of_type:
                 if m.stage == stage and m.metadata.vehicle_type == vehicle_type:
@@ -403,12 +435,23 @@ class DegreeEstimator:
         fallback = [m for m in of_type if m.stage == 2] or of_type
         return fallback[0], ("resnet" if fallback[0].stage == 2 else "transfer"), True
 
+    def choose(self, defect: str, vehicle_type: str, axle_box_sides: bool = False,
+               flat_wheelsets: Iterable[int] = ()) -> tuple[DegreeModel, str, bool]:
+        """:meth:`select` for a vehicle whose wheelsets ``flat_wheelsets`` (1-based) are judged flat:
+        a flat wheelset counts only if the model reads it (its input's first wheelsets)."""
+        flat = {int(w) for w in flat_wheelsets}
+        if flat:
+            m, stage, mismatch = self.select(defect, vehicle_type, axle_box_sides, wheel_flat=True)
+            if min(flat) <= int(m.metadata.input_shape[0]):
+                return m, stage, mismatch
+        return self.select(defect, vehicle_type, axle_box_sides)
+
     def span_of(self, defect: str, defect_start_m: float, vehicle_type: str,
-                axle_box_sides: bool = False) -> tuple[float, float]:
+                axle_box_sides: bool = False, flat_wheelsets: Iterable[int] = ()) -> tuple[float, float]:
         """Track ``(start_m, end_m)`` the chosen model's input is built over; the buffer must cover
         it for all wheelsets. For a model trained for an uncertain start (``start_jitter_m`` > 0)
         this is its span with the margins its training inputs were built with (see :meth:`input_of`)."""
-        m, _, _ = self.select(defect, vehicle_type, axle_box_sides)
+        m, _, _ = self.choose(defect, vehicle_type, axle_box_sides, flat_wheelsets)
         build = self.span_config(m).with_margin()
         start = float(defect_start_m) - build.span_before_m
         return start, start + build.span_length_m
@@ -426,9 +469,10 @@ class DegreeEstimator:
                                  f"{m.metadata.span_length_m}")
         return cfg if self.span_before_m is None else replace(cfg, span_before_m=self.span_before_m)
 
-    def start_jitter_of(self, defect: str, vehicle_type: str, axle_box_sides: bool = False) -> float:
+    def start_jitter_of(self, defect: str, vehicle_type: str, axle_box_sides: bool = False,
+                        flat_wheelsets: Iterable[int] = ()) -> float:
         """Start uncertainty (m) the chosen model was trained for (its span's ``start_jitter_m``)."""
-        m, _, _ = self.select(defect, vehicle_type, axle_box_sides)
+        m, _, _ = self.choose(defect, vehicle_type, axle_box_sides, flat_wheelsets)
         return float(m.metadata.extra.get("span", {}).get("start_jitter_m", 0.0))
 
     def estimate(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
@@ -457,8 +501,10 @@ class DegreeEstimator:
         corrugation_length_m : float, optional
             Corrugated length used for the wavelength estimate (default: the span after the start).
         flat_wheelsets : iterable of int, optional
-            Wheelsets (1-based) judged flat: read from a healthy stand-in with ``flat_stand_in``
-            (:func:`flat_substitutes`), else as they are; the estimate lists them either way.
+            Wheelsets (1-based) judged flat: a model trained with wheel flats is chosen where there
+            is one (``flat_models``); otherwise they are read from a healthy stand-in with
+            ``flat_stand_in`` (:func:`flat_substitutes`), else as they are. The estimate lists
+            them either way.
 
         Raises
         ------
@@ -471,7 +517,7 @@ class DegreeEstimator:
                                                              reference_speed_mps, vehicle_type, wavelength_m,
                                                              corrugation_length_m, flat)
         nw_model = int(chosen.metadata.input_shape[0])
-        subs = self.stand_ins(flat, nw_model)
+        subs = self.stand_ins(flat, nw_model, chosen)
         meta = chosen.metadata
         prob = torch.softmax(chosen.inference(torch.as_tensor(xs)), dim=1).mean(dim=0).numpy()
         label = int(prob.argmax())
@@ -483,7 +529,8 @@ class DegreeEstimator:
                               vehicle_mismatch=mismatch, span_start_m=float(defect_start_m) - cfg.span_before_m,
                               span_length_m=float(cfg.span_length_m), start_shifts_m=shifts,
                               substituted_wheelsets=tuple(sorted(subs.items())),
-                              unreplaced_flat_wheelsets=tuple(w for w in flat if w <= nw_model and w not in subs))
+                              unreplaced_flat_wheelsets=tuple(w for w in flat if w <= nw_model and w not in subs),
+                              flat_model=chosen.trained_with_wheel_flats)
 
     def input_of(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
                  reference_speed_mps: float | None = None, vehicle_type: str | None = None,
@@ -539,7 +586,8 @@ class DegreeEstimator:
                      flat_wheelsets: Iterable[int] = ()) -> tuple[np.ndarray, DegreeModel, str, bool, DegreeSpanConfig]:
         """The chosen model's input over its span and margins, transformed as in training."""
         vt = vehicle_type if vehicle_type is not None else str(getattr(blocks[0], "vehicle_type", ""))
-        chosen, stage, mismatch = self.select(defect, vt, has_axle_box_sides(blocks[0].channels))
+        flat_wheelsets = tuple(flat_wheelsets)
+        chosen, stage, mismatch = self.choose(defect, vt, has_axle_box_sides(blocks[0].channels), flat_wheelsets)
         meta = chosen.metadata
         cfg = self.span_config(chosen)
         build = cfg.with_margin()
@@ -572,7 +620,7 @@ class DegreeEstimator:
                 corr = wheelset_span_records(meas, fs_used, speed, mil0, offsets, float(defect_start_m), length)
                 lam = np.array([estimate_wavelength_m(corr[w, 0], fs_used, speed, cfg.wavelength_trials,
                                                       method=cfg.wavelength_method) for w in range(nw_model)])
-        subs = self.stand_ins(flat_wheelsets, nw_model)
+        subs = self.stand_ins(flat_wheelsets, nw_model, chosen)
         if subs:  # module notes, "A flat wheel on the running vehicle"
             rec, ref = rec.copy(), ref.copy()
             if lam is not None:

@@ -37,7 +37,8 @@ from torch import nn
 
 from .degree_classes import degree_classes
 from .degree_input import N_DEGREE_CHANNELS
-from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, held_out_split, runs_of
+from .degree_data import (LABEL_OF_DEFECT, DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs,
+                          held_out_split, runs_of, wheel_flat_runs)
 from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels
 from .ensemble import SeedEnsemble, ensemble_members
 from .model_store import ModelMetadata, degree_model_metadata
@@ -57,6 +58,7 @@ __all__ = [
     "best_epoch_and_val_accuracy",
     "stage2_metadata",
     "stage3_metadata",
+    "with_wheel_flat_runs",
     "svm_features",
     "svm_degree_baseline",
     "merge_results",
@@ -412,13 +414,47 @@ def _gain_extra(data: DegreeData, vehicle: str) -> dict[str, Any]:
     return {"corrugation_gain": data.gains[vehicle].to_dict()}
 
 
+def _wheel_flat_extra(data: DegreeData) -> dict[str, Any]:
+    """``{"wheel_flat_runs": n}``: the training runs with a flat wheel on the running vehicle
+    (``degree_data.wheel_flat_runs``); empty for data not read from a dataset on disk."""
+    if not all(Path(d).is_dir() for d in dataset_dirs(data.dataset)):
+        return {}
+    return {"wheel_flat_runs": wheel_flat_runs(data.dataset, data.run_id)}
+
+
+def with_wheel_flat_runs(meta: ModelMetadata) -> ModelMetadata:
+    """The metadata of a stage-2 model saved before ``extra.wheel_flat_runs`` was recorded, with it.
+
+    The training runs are found again as the defective runs of the model's defect and vehicle in
+    its ``extra.dataset`` at speeds other than its held-out ``metrics.test_speeds_kmh`` (as
+    :func:`held_out_split` chose them); ValueError when their number differs from the recorded
+    ``metrics.n_train`` (the dataset is not the one it learnt from), or for another model kind.
+    """
+    from rail_sim.dataset.store import Dataset
+
+    if not meta.model_kind.startswith("stage2_degree/"):
+        raise ValueError(f"model_kind {meta.model_kind!r}: only a stage-2 degree model records its training runs")
+    defect = meta.model_kind.split("/", 1)[1]
+    label = LABEL_OF_DEFECT[defect]
+    test = [float(v) for v in meta.metrics.get("test_speeds_kmh", [])]
+    ids = []
+    for d in dataset_dirs(meta.extra["dataset"]):
+        with Dataset(d) as ds:
+            ids += [s.run_id for s in ds.specs if s.label == label and s.vehicle == meta.vehicle_type
+                    and not any(math.isclose(float(s.speed_kmh), v, abs_tol=1e-6) for v in test)]
+    if len(ids) != int(meta.metrics.get("n_train", -1)):
+        raise ValueError(f"{meta.extra['dataset']}: {len(ids)} training runs of {defect} on {meta.vehicle_type} "
+                         f"outside {test} km/h, but the model records n_train {meta.metrics.get('n_train')}")
+    return replace(meta, extra={**meta.extra, "wheel_flat_runs": wheel_flat_runs(meta.extra["dataset"], ids)})
+
+
 def stage2_metadata(model: nn.Module, train: DegreeData, vehicle: str, metrics: dict[str, Any],
                     settings: DegreeTrainSettings, extra: dict[str, Any] | None = None) -> ModelMetadata:
     """Metadata of a stage-2 model file (model_kind ``stage2_degree/<defect>``)."""
     nw = getattr(model, "n_wheelsets", train.X.shape[1])
     ex = {"span": train.config.to_dict(), "settings": settings.to_dict(), "dataset": train.dataset,
           "train_speeds_kmh": sorted(set(train.speed_kmh.tolist())), **_gain_extra(train, vehicle),
-          **(extra or {})}
+          **_wheel_flat_extra(train), **(extra or {})}
     return degree_model_metadata(train.defect, stage=2, input_shape=(nw, train.X.shape[2], train.X.shape[3] - 2 * train.margin),
                                  sampling_rate_hz=train.fs_hz, span_length_m=train.config.span_length_m,
                                  vehicle_type=vehicle, manifest=train.manifest(), metrics=metrics, extra=ex)

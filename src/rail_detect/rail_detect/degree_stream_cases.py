@@ -13,6 +13,10 @@ rail_corrugation``) vary depth, wavelength and corrugated length.
 ``python -m rail_detect.degree_stream_cases --out DIR`` writes ``stream_cases.json`` and
 ``stream_cases.md``; ``--models DIR`` reads other models than the shipped ones; ``--speed-kmh`` and
 ``--seed`` take several values, and every case is then read on each speed and track realisation.
+``--wheel-flat-depth-mm D`` puts a flat wheel on the running vehicle of every case (not on the
+healthy twin) and tells the attacher that its wheelset is flat before the report comes, as the
+detector's wheel-flat rule does (the node's support windows wait for it); ``--no-flat-models``
+reads such cases without the models trained with wheel flats.
 """
 from __future__ import annotations
 
@@ -88,7 +92,8 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
                       vehicle: str = "CRH3", speed_kmh: float = 300.0, seed: int = 6,
                       window_length_m: float = 5.0, progress: bool = True,
                       noise_percent: float = 1.0, start_shifts_m: Sequence[float] | None = None,
-                      axle_box_sides: bool = False) -> list[dict[str, Any]]:
+                      axle_box_sides: bool = False, wheel_flat: dict[str, Any] | None = None,
+                      flat_models: bool = True) -> list[dict[str, Any]]:
     """Simulate each case and read its degree through the node's path.
 
     ``noise_percent``: white measurement noise, % of RMS, on the stream and on the healthy
@@ -97,6 +102,9 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
     reference have one sensor per axle box (a side-channel model is then used where there is one).
     Returns one row per case: the case, the degree read, the stage and model, and the error.
     All cases share one track, irregularity and reference (the healthy twin of the first).
+    ``wheel_flat``: a scenario ``wheel_flat`` defect mapping (``wheelset``, ``side``,
+    ``length_mm``, ``depth_mm``) added to every case's run, its wheelset given to the attacher as
+    judged flat; ``flat_models``: as ``DegreeEstimator``.
     """
     from rail_features.reference import TrackReference, healthy_twin
     from rail_msgs_py.codecs import Defect
@@ -110,13 +118,19 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
     cases = list(cases)
     if not cases:
         raise ValueError("cases: at least one StreamCase is needed")
-    estimator = DegreeEstimator.from_directory(models_dir, start_shifts_m=start_shifts_m)
+    estimator = DegreeEstimator.from_directory(models_dir, start_shifts_m=start_shifts_m, flat_models=flat_models)
+    flat = None if wheel_flat is None else {"type": "wheel_flat", **dict(wheel_flat)}
     twin = healthy_twin(parse_scenario(_scenario(cases[0], vehicle, speed_kmh, seed, noise_percent, axle_box_sides)))
     reference = TrackReference.from_blocks(b.block for b in stream_scenario(twin, 0.1))
     rows = []
     for i, case in enumerate(tqdm(cases, desc="stream cases", disable=not progress)):
-        scen = parse_scenario(_scenario(case, vehicle, speed_kmh, seed, noise_percent, axle_box_sides))
+        spec = _scenario(case, vehicle, speed_kmh, seed, noise_percent, axle_box_sides)
+        if flat is not None:
+            spec["defects"] = spec["defects"] + [flat]
+        scen = parse_scenario(spec)
         att = DegreeAttacher(estimator, reference, window_length_m=window_length_m)
+        if flat is not None:
+            att.set_flat_wheelsets({int(flat["wheelset"])})
         for b in stream_scenario(scen, 0.1):
             att.on_block(b.block)
         end = WINDOW_START_M + (case.length_m if case.defect_type == "rail_corrugation" else 2 * window_length_m)
@@ -127,6 +141,8 @@ def read_stream_cases(cases: Iterable[StreamCase], models_dir: str | Path | None
         rows.append({**asdict(case), "speed_kmh": float(speed_kmh), "seed": int(seed),
                      "noise_percent": float(noise_percent), "read": read,
                      "error": read - case.degree, "unit": d.degree_unit,
+                     "wheel_flat": dict(wheel_flat) if wheel_flat is not None else None,
+                     "flat_model": bool(d.evidence.get("degree_flat_model", 0.0)),
                      "stage": d.stage, "model": d.model_version, "failure": att.last_error or ""})
     return rows
 
@@ -193,15 +209,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--defects", nargs="+", choices=("fastener_looseness", "ca_mortar_disengagement", "rail_corrugation"),
                    default=("fastener_looseness", "ca_mortar_disengagement"),
                    help="defect types to read (default: the support defects; rail_corrugation: corrugation_cases)")
+    p.add_argument("--wheel-flat-depth-mm", type=float, default=None, metavar="D",
+                   help="a flat wheel of this depth (mm, smoothed form) on the running vehicle of every case, "
+                        "judged flat before the report (default: none)")
+    p.add_argument("--wheel-flat-length-mm", type=float, default=50.0, help="its length, mm (default 50)")
+    p.add_argument("--wheel-flat-wheelset", type=int, default=2, help="its wheelset, 1-based (default 2)")
+    p.add_argument("--wheel-flat-side", choices=("left", "right"), default="left", help="its side (default left)")
+    p.add_argument("--no-flat-models", action="store_true",
+                   help="never read with the models trained with wheel flats (DegreeEstimator flat_models=False)")
     a = p.parse_args(argv)
+    flat = None if a.wheel_flat_depth_mm is None else {
+        "wheelset": a.wheel_flat_wheelset, "side": a.wheel_flat_side,
+        "length_mm": a.wheel_flat_length_mm, "depth_mm": a.wheel_flat_depth_mm}
     cases = [c for c in default_cases() + corrugation_cases() if c.defect_type in a.defects]
     rows = [r for v in a.speed_kmh for seed in a.seed
             for r in read_stream_cases(cases, a.models, a.vehicle, v, seed, noise_percent=a.noise_percent,
-                                       start_shifts_m=a.start_shifts, axle_box_sides=a.axle_box_sides)]
+                                       start_shifts_m=a.start_shifts, axle_box_sides=a.axle_box_sides,
+                                       wheel_flat=flat, flat_models=not a.no_flat_models)]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "stream_cases.json").write_text(json.dumps({"vehicle": a.vehicle, "speed_kmh": a.speed_kmh,
-                                                       "seed": a.seed, "noise_percent": a.noise_percent, "rows": rows,
+                                                       "seed": a.seed, "noise_percent": a.noise_percent,
+                                                       "wheel_flat": flat, "flat_models": not a.no_flat_models, "rows": rows,
                                                        "summary": summarise(rows)}, indent=1))
     md = _markdown(rows, a.vehicle, a.speed_kmh, a.seed, a.noise_percent)
     (out / "stream_cases.md").write_text(md)

@@ -36,6 +36,12 @@ degree_flat_stand_in : bool
     bogie first) in the degree inputs (default false: with the shipped models that read fewer
     degrees right; ``rail_detect.degree_estimator``, "A flat wheel on the running vehicle").
     Either way a degree read on a vehicle with a flat wheelset says so in the report's evidence.
+    Not applied to a model trained with wheel flats.
+degree_flat_models : bool
+    On a vehicle with a wheelset judged flat, read the degree with a model trained on runs with
+    wheel flats where the model directory has one (default true; the shipped ``*_wheel_flat.pt``
+    fastener models). A vehicle without a flat wheelset never uses them. The report's evidence
+    carries ``degree_flat_model`` = 1 when one was used.
 input_queue_depth : int
     History depth of the input subscriptions (default 200, ``rail_msgs_py.qos.DATA_DEPTH``):
     records that arrive while the node is busy wait there, and beyond it the oldest are lost.
@@ -91,6 +97,7 @@ class DetectorNode(Node):
         self.declare_parameter('degree_stage2_vehicles', '')
         self.declare_parameter('degree_start_shifts_m', '')
         self.declare_parameter('degree_flat_stand_in', False)
+        self.declare_parameter('degree_flat_models', True)
         self.declare_parameter('input_queue_depth', qos.DATA_DEPTH)
         from rail_detect.detector import DetectorConfig, StreamingDetector
         from rail_detect.stage1_model import Stage1Models, default_model_dir
@@ -157,9 +164,12 @@ class DetectorNode(Node):
         stand_in = self.get_parameter('degree_flat_stand_in').value
         if not isinstance(stand_in, bool):
             raise ValueError(f"degree_flat_stand_in must be true or false; got {stand_in!r}")
+        flat_models = self.get_parameter('degree_flat_models').value
+        if not isinstance(flat_models, bool):
+            raise ValueError(f"degree_flat_models must be true or false; got {flat_models!r}")
         estimator = DegreeEstimator.from_directory(  # refused at start if bad
             path or None, stage2_vehicles=vehicles or None, start_shifts_m=shifts,
-            flat_stand_in=stand_in)
+            flat_stand_in=stand_in, flat_models=flat_models)
         reference = None
         if bag:
             from rail_features.reference import reference_from_bag
