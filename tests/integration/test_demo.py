@@ -42,10 +42,13 @@ def test_demo_reports_match_the_ground_truth(demo, short_demo):
     assert tuple(map(int, m.groups())) == (3, 0, 0, 0), out
     assert f'bag: {bag}' in out and bag.exists()
     assert ('fastener_looseness', 'K123+500.0 .. K123+505.0') in _rows(proc.stdout)
-    # the degrees were read on a vehicle with a flat wheelset (wheelset 2): the reports say so
-    for kind in ('fastener_looseness', 'ca_mortar_disengagement'):
+    # the degrees were read on a vehicle with a flat wheelset (wheelset 2): the reports say so, and
+    # the fastener degree came from the model trained with wheel flats (there is no such CA model)
+    notes = {'fastener_looseness': '[1 flat wheelset(s) read as they are; by the model trained with wheel flats]',
+             'ca_mortar_disengagement': '[1 flat wheelset(s) read as they are]'}
+    for kind, note in notes.items():
         line = next(x for x in out.splitlines() if x.strip().startswith('hit') and kind in x)
-        assert '[1 flat wheelset(s) read as they are]' in line, line
+        assert note in line, line
     # --rate 0 is an offline run: the features node holds every block, whatever the load
     assert 'the features node queues up to' in out
     # ... and the detector keeps the whole run for the degree models (the reports come late)

@@ -63,5 +63,7 @@ def test_bad_chunk_in_the_parameter_file_is_named(tmp_path, monkeypatch):
 def test_the_comparison_says_how_a_degree_treated_a_flat_wheelset():
     assert demo._flat_note({'degree_confidence': 0.5}) == ''
     assert demo._flat_note({'degree_flat_wheelsets_unreplaced': 1.0}) == ' [1 flat wheelset(s) read as they are]'
+    assert demo._flat_note({'degree_flat_wheelsets_unreplaced': 1.0, 'degree_flat_model': 1.0}) == \
+        ' [1 flat wheelset(s) read as they are; by the model trained with wheel flats]'
     assert demo._flat_note({'degree_flat_wheelsets_replaced': 1.0, 'degree_wheelset_2_read_from': 1.0}) == \
         ' [1 flat wheelset(s) read from a healthy one]'

@@ -74,3 +74,16 @@ def test_a_corrugation_depth_is_read_from_the_stream_with_its_stage_and_model():
     assert row['failure'] == '' and row['unit'] == 'mm' and row['stage'] == 'resnet'
     assert row['model'].startswith('stage2_corrugation_CRH3')
     assert abs(row['error']) <= 0.01 + 1e-9  # within one class of 0.01 mm
+
+
+def test_a_flat_wheel_on_the_stream_is_read_with_the_flat_trained_model_unless_it_is_turned_off():
+    flat = {'wheelset': 2, 'side': 'left', 'length_mm': 50.0, 'depth_mm': 0.2}
+    case = StreamCase('fastener_looseness', 6, 3.2)
+    (on,) = read_stream_cases([case], progress=False, wheel_flat=flat)
+    (off,) = read_stream_cases([case], progress=False, wheel_flat=flat, flat_models=False)
+    (clean,) = read_stream_cases([case], progress=False)
+    assert on['failure'] == off['failure'] == '' and on['wheel_flat'] == flat and clean['wheel_flat'] is None
+    assert on['flat_model'] and on['model'].startswith('stage2_fastener_looseness_CRH3_wheel_flat@')
+    assert not off['flat_model'] and off['model'] == clean['model']
+    assert off['model'].startswith('stage2_fastener_looseness_CRH3@')
+    assert abs(on['error']) <= 1.0

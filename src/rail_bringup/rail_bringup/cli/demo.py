@@ -72,6 +72,7 @@ def _flat_note(evidence: dict[str, float]) -> str:
     as_is = int(evidence.get('degree_flat_wheelsets_unreplaced', 0))
     parts = [f'{replaced} flat wheelset(s) read from a healthy one'] if replaced else []
     parts += [f'{as_is} flat wheelset(s) read as they are'] if as_is else []
+    parts += ['by the model trained with wheel flats'] if evidence.get('degree_flat_model', 0.0) else []
     return f' [{"; ".join(parts)}]' if parts else ''
 
 
