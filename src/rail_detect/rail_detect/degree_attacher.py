@@ -106,13 +106,9 @@ class DegreeAttacher:
         self.flat_wheelsets |= new
         for key, p in list(self.pending.items()):  # the model chosen for a waiting span may change
             try:
-                start = self.defect_start_m(p.report)
-                span = self.estimator.span_of(p.report.defect_type, start, p.report.vehicle_type,
-                                              self._axle_box_sides(), sorted(self.flat_wheelsets))
+                self.pending[key] = self._where(p.report)
             except ValueError as exc:
                 self.last_error = f'{key}: {exc}'
-                continue
-            self.pending[key] = _Pending(p.report, span, start)
         out = []
         for key, est in list(self.estimates.items()):
             again = self._read_again(key, est)
@@ -137,18 +133,25 @@ class DegreeAttacher:
                                                 self._axle_box_sides(), flat)
             if model.version == est.model_version:
                 return None
-            start = self.defect_start_m(p.report)
-            span = self.estimator.span_of(p.report.defect_type, start, p.report.vehicle_type,
-                                          self._axle_box_sides(), flat)
-            if not self._covered(span):
+            where = self._where(p.report)
+            if not self._covered(where.span):
                 return None
-            again = self.estimator.estimate(p.report.defect_type, start, list(self.blocks), self.reference,
-                                            vehicle_type=p.report.vehicle_type or None, flat_wheelsets=flat)
+            again = self.estimator.estimate(p.report.defect_type, where.defect_start_m, list(self.blocks),
+                                            self.reference, vehicle_type=p.report.vehicle_type or None,
+                                            flat_wheelsets=flat)
         except ValueError as exc:
             self.last_error = f'{key}: {exc}'
             return None
-        self._read[key] = _Pending(p.report, span, start)
+        self._read[key] = where
         return again
+
+    def _where(self, report: Defect) -> _Pending:
+        """Defect start and span of the model chosen for a report with the flat wheelsets known now
+        (ValueError when no model reads its defect type)."""
+        start = self.defect_start_m(report)
+        span = self.estimator.span_of(report.defect_type, start, report.vehicle_type, self._axle_box_sides(),
+                                      sorted(self.flat_wheelsets))
+        return _Pending(report, span, start)
 
     def on_report(self, report: Defect) -> Defect:
         """Register a stage-1 report; returns it with the degree already known, if any."""
@@ -159,13 +162,10 @@ class DegreeAttacher:
             self._reports[report.defect_id] = report
             return self._with_degree(report, known)
         try:
-            start = self.defect_start_m(report)
-            span = self.estimator.span_of(report.defect_type, start, report.vehicle_type, self._axle_box_sides(),
-                                          sorted(self.flat_wheelsets))
+            self.pending[report.defect_id] = self._where(report)
         except ValueError as exc:  # no model for this defect type
             self.last_error = str(exc)
             return report
-        self.pending[report.defect_id] = _Pending(report, span, start)
         # the blocks may all be here already (a report that comes after the train has passed,
         # an offline run): then no later block would trigger the estimate
         for done in self._ready():
