@@ -39,6 +39,8 @@ detector:
     max_gap_cells: 1                   # normal windows tolerated inside one defect span
     min_cells: 1                       # defect windows before a span is reported
     wheel_wait_m: 250.0                # support windows wait for the wheel-flat rule (m; 0 = no wait)
+    vehicle_background_cells: 20       # a wheelset voting one support defect in >= 60 % of its last 20 cells
+    vehicle_background_fraction: 0.6   # ... where the others vote normal reads its vehicle: counted normal (0 = off)
     degree_model_path: ''              # stage-2/3 degree models; '' = shipped; 'none' = no degrees
     reference_bag: ''                  # normal-condition bag of the line (as features'); '' = none
     degree_stage2_vehicles: ''         # e.g. 'CRH3': other vehicles use their stage-3 (MFMM) model

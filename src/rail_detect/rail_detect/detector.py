@@ -25,6 +25,9 @@ published again (an update), never a second id.
   wheelset's windows everywhere (the demo's flat wheelset 2: 96 % of its healthy-track windows
   called CA mortar disengagement, the other wheelsets 0 to 22 %), so the track's support
   condition is judged from the other wheelsets.
+* A wheelset that votes one support-defect class in most of the last cells where the other
+  wheelsets vote normal reads its own vehicle, not the track (a flat wheel's bogie partner):
+  its votes for that class count as normal (:mod:`rail_detect.vehicle_background`).
 """
 from __future__ import annotations
 
@@ -38,6 +41,7 @@ import numpy as np
 from rail_detect.localisation import DefectSpan, SpanTracker, WindowResult, _cell_key
 from rail_detect.rules import WheelFlatRule, dip_level, judge_dip
 from rail_detect.stage1_model import Stage1Models
+from rail_detect.vehicle_background import VehicleBackground
 from rail_msgs_py.codecs import Defect, TrackFeatureVector, WheelRevolutions
 
 __all__ = ['DetectorConfig', 'StreamingDetector', 'DEFECT_CLASSES', 'ClassStatus']
@@ -81,6 +85,11 @@ class DetectorConfig:
         the training data: CV <= 0.032 on the simulated dips of the calibration (2 to 4
         wheelsets, 250-350 km/h), >= 0.07 (median 0.24) on the 58 CA-void cells of the
         520-run sweep where >= 3 wheelsets exceed the dip threshold.
+    vehicle_background_cells : int
+        Decided support cells of history behind a wheelset's background class (0 = off; 20 is
+        100 m of 5 m windows). See :mod:`rail_detect.vehicle_background`.
+    vehicle_background_fraction : float
+        Share of those cells the class must hold where the other wheelsets vote normal.
     wheel_wait_m : float
         A fea2 window waits until the wheel-flat rule has judged every wheelset beyond the
         window's end (so that a flat wheelset never votes on the support condition), but at
@@ -110,6 +119,8 @@ class DetectorConfig:
     dip_ringing_s: float = 0.15
     dip_max_spread: float = 0.05
     wheel_wait_m: float = 250.0
+    vehicle_background_cells: int = 20
+    vehicle_background_fraction: float = 0.6
 
     def __post_init__(self) -> None:
         if self.fusion not in ('vote', 'probability'):
@@ -121,6 +132,12 @@ class DetectorConfig:
                 raise ValueError(f'{name}: must be > 0 m, got {getattr(self, name)}')
         if not 0 <= self.min_confidence <= 1:
             raise ValueError(f'min_confidence: must be in [0, 1], got {self.min_confidence}')
+        if self.vehicle_background_cells < 0:
+            raise ValueError('vehicle_background_cells: must be >= 0 (0 = off), got '
+                             f'{self.vehicle_background_cells}')
+        if not 0 < self.vehicle_background_fraction <= 1:
+            raise ValueError('vehicle_background_fraction: must be in (0, 1], got '
+                             f'{self.vehicle_background_fraction}')
 
 
 @dataclass
@@ -190,6 +207,12 @@ class StreamingDetector:
         self._wheel_reported: dict[tuple[int, str], tuple[str, int]] = {}
         self._flat_wheelsets: set[int] = set()
         self._wheel_judged_m: dict[int, float] = {}          # wheelset -> judged up to (m)
+        self._background = VehicleBackground(max(2, c.n_wheelsets), c.vehicle_background_cells
+                                             if c.n_wheelsets >= 2 else 0,
+                                             c.vehicle_background_fraction)
+        #: Support windows whose vote counted as normal because it was their wheelset's
+        #: vehicle background (see :attr:`vehicle_background`).
+        self.background_windows = 0
         self._count = 0
         self.latest_mileage_m = math.nan
         # the track-feature stream's own front: the horizons of track cells run on it, since
@@ -285,10 +308,17 @@ class StreamingDetector:
             key = _cell_key(vec.mileage_start_m, self.config.support_hop_m)
             self._supp_cells.setdefault(key, [])
             self._supp_cells[key].append(self._c2_classes[int(np.argmax(p))])
+            self._background.record(key, vec.wheelset, self._c2_classes[int(np.argmax(p))])
             self._supp_pending.append(res)
             out = []
         self._expire_corr_cells()
         return out + self._release_support() + self._release_dips()
+
+    @property
+    def vehicle_background(self) -> dict[int, str]:
+        """Wheelsets (1-based) whose latest support window found a vehicle background class, and
+        that class (their votes for it count as normal)."""
+        return {w: c for w, c in sorted(self._background.latest.items()) if c is not None}
 
     @property
     def flat_wheelsets(self) -> frozenset[int]:
@@ -474,8 +504,9 @@ class StreamingDetector:
         Classifier 2 never saw corrugated rail, dipped joints or flat wheels (its training runs
         are support defects and healthy twins): inside a corrugated stretch, in a cell whose dip
         candidate all wheelsets agree on (``dip_max_spread``) and in the windows after a dip
-        candidate within ``dip_ringing_s`` (the impact's ringing), and for a wheelset judged
-        flat, its windows count as normal.
+        candidate within ``dip_ringing_s`` (the impact's ringing), for a wheelset judged
+        flat, and for a vote that is its wheelset's vehicle background, its windows count as
+        normal.
         """
         out: list[Defect] = []
         keep = []
@@ -502,6 +533,10 @@ class StreamingDetector:
                 key - j in self._dip_keys for j in range(1, 1 + max(1, int(math.ceil(
                     self.config.dip_ringing_s * self._speed_mps / self.config.support_hop_m)))))
             flat = res.wheelset in self._flat_wheelsets
+            if not flat and self._c2_classes[int(np.argmax(res.probabilities))] == \
+                    self._background.background(res.wheelset, key, self._flat_wheelsets):
+                flat = True  # its vehicle's background, not the track's support condition
+                self.background_windows += 1
             if any(self._corr_decided.get(c, False) for c in cells) or ringing or flat:
                 res = WindowResult(res.wheelset, res.mileage_start_m, res.mileage_end_m,
                                    res.classes, normal)

@@ -17,6 +17,11 @@ max_gap_cells, min_cells : int
 wheel_wait_m : float
     Support windows wait for the wheel-flat rule to judge every wheelset past them, at most
     this far (m, default 250; 0 = no wait). See ``DetectorConfig.wheel_wait_m``.
+vehicle_background_cells : int, vehicle_background_fraction : float
+    A wheelset that votes one support-defect class in at least this fraction (default 0.6) of
+    its last this many decided cells (default 20, 100 m; 0 = off) where the other wheelsets
+    vote normal reads its vehicle (a flat wheel's bogie partner): those votes count as
+    normal. See ``rail_detect.vehicle_background``; /diagnostics lists such wheelsets.
 degree_model_path : str
     Directory of the stage-2 / stage-3 degree models ('' = the shipped ones; 'none' = no degree).
 reference_bag : str
@@ -91,6 +96,8 @@ class DetectorNode(Node):
         self.declare_parameter('max_gap_cells', 1)
         self.declare_parameter('min_cells', 1)
         self.declare_parameter('wheel_wait_m', 250.0)
+        self.declare_parameter('vehicle_background_cells', 20)
+        self.declare_parameter('vehicle_background_fraction', 0.6)
         self.declare_parameter('degree_model_path', '')
         self.declare_parameter('reference_bag', '')
         self.declare_parameter('degree_buffer_m', 1500.0)
@@ -114,7 +121,9 @@ class DetectorNode(Node):
             corrugation_hop_m=chop, min_confidence=float(self.get_parameter('min_confidence').value),
             max_gap_cells=int(self.get_parameter('max_gap_cells').value),
             min_cells=int(self.get_parameter('min_cells').value),
-            wheel_wait_m=float(self.get_parameter('wheel_wait_m').value))
+            wheel_wait_m=float(self.get_parameter('wheel_wait_m').value),
+            vehicle_background_cells=int(self.get_parameter('vehicle_background_cells').value),
+            vehicle_background_fraction=float(self.get_parameter('vehicle_background_fraction').value))
         self.detector = StreamingDetector(self.models, self.config)
         self.degrees = self._degree_attacher()
         if self.degrees is not None:  # the running vehicle's gain for stage 1's depth estimate
@@ -289,6 +298,9 @@ class DetectorNode(Node):
         status.add('windows_rejected', det.windows_rejected)
         status.add('bad_messages', self.bad_messages)
         status.add('reports_published', self.published)
+        status.add('vehicle_background', ', '.join(f'wheelset {w}: {c}' for w, c in
+                                                   det.vehicle_background.items()))
+        status.add('background_windows', det.background_windows)
         status.add('latest_mileage_m', '' if math.isnan(det.latest_mileage_m)
                    else f'{det.latest_mileage_m:.1f}')
         return status
