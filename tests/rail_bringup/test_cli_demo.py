@@ -67,3 +67,54 @@ def test_the_comparison_says_how_a_degree_treated_a_flat_wheelset():
         ' [1 flat wheelset(s) read as they are; by the model trained with wheel flats]'
     assert demo._flat_note({'degree_flat_wheelsets_replaced': 1.0, 'degree_wheelset_2_read_from': 1.0}) == \
         ' [1 flat wheelset(s) read from a healthy one]'
+
+
+class _FakeNode:
+    """count_publishers from a script: {topic: [counts at successive calls]} (last one repeats)."""
+
+    def __init__(self, script):
+        self.script = {t: list(v) for t, v in script.items()}
+
+    def count_publishers(self, topic):
+        counts = self.script.get(topic, [0])
+        return counts.pop(0) if len(counts) > 1 else counts[0]
+
+
+def test_foreign_publishers_waits_for_a_graph_that_is_leaving_and_names_one_that_stays():
+    spun = []
+    leaving = _FakeNode({'/rail/defects': [1, 1, 0]})
+    assert demo.foreign_publishers(leaving, spun.append, settle_s=0.0, linger_s=5.0) == {}
+    assert spun[0] == 0.0 and len(spun) == 3  # settle, then two short waits until it left
+    staying = _FakeNode({'/rail/axlebox/acceleration': [2], '/rail/defects': [1]})
+    assert demo.foreign_publishers(staying, lambda s: None, settle_s=0.0, linger_s=0.0) == {
+        '/rail/axlebox/acceleration': 2, '/rail/defects': 1}
+    assert demo.foreign_publishers(_FakeNode({}), lambda s: None, settle_s=0.0) == {}
+
+
+@pytest.mark.ros
+def test_a_demo_refuses_to_start_beside_another_graph_in_its_ros_domain(tmp_path, monkeypatch):
+    """Two graphs in one ROS domain hear each other's topics: the second demo names the
+    publishers and the domain, and writes nothing."""
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip('rclpy')
+    other = subprocess.Popen([sys.executable, '-c', (
+        'import time, rclpy\n'
+        'from rail_msgs.msg import DefectReport\n'
+        'rclpy.init(); n = rclpy.create_node("other_graph")\n'
+        'n.create_publisher(DefectReport, "/rail/defects", 10)\n'
+        'print("ready", flush=True); time.sleep(60)\n')],
+        stdout=subprocess.PIPE, text=True, env=os.environ.copy())
+    try:
+        assert other.stdout.readline().strip() == 'ready'
+        monkeypatch.setattr(demo, 'missing_executables', lambda specs: [])
+        msg = demo.cmd_demo(_args(tmp_path))
+        assert isinstance(msg, str), msg
+        assert '/rail/defects: 1 publisher(s)' in msg
+        assert f"ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}" in msg
+        assert not (tmp_path / 'bags').exists()
+    finally:
+        other.kill()
+        other.wait()

@@ -19,14 +19,16 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import yaml
 
 from rail_bringup.graph import Graph, NodeSpec, missing_executables, wait_until
+from rail_msgs_py import topics as graph_topic_names
 from rail_msgs_py.qos import DATA_DEPTH
 
 NODE_PACKAGES = (('rail_sim', 'simulator'), ('rail_features', 'features'),
@@ -124,6 +126,31 @@ def wait_for_consumers(node: Any, spin: Any, graph: Any, timeout_s: float) -> in
             return max(2, node.count_subscribers(topics.ACCELERATION))
         spin(0.2)
     return None
+
+
+#: The railmon topics a second graph in the same ROS domain would publish on.
+GRAPH_TOPICS = (graph_topic_names.ACCELERATION, graph_topic_names.TRACK_FEATURES,
+                graph_topic_names.WHEEL_REVOLUTION_FEATURES, graph_topic_names.DEFECTS,
+                graph_topic_names.GROUND_TRUTH)
+
+
+def foreign_publishers(node: Any, spin: Any, settle_s: float = 1.5, linger_s: float = 5.0,
+                       graph_topics: Sequence[str] = GRAPH_TOPICS) -> dict[str, int]:
+    """Publishers on the graph's topics before this run starts any node: another graph in the
+    same ROS domain, whose messages would mix with this run's (two demos side by side read each
+    other's accelerations and both print garbage).
+
+    Spins ``node`` for ``settle_s`` (discovery), then, while some remain, up to ``linger_s``
+    more (a graph that has just stopped leaves the DDS discovery a moment later). Returns
+    ``{topic: publishers}`` of those still there (empty: the domain is free).
+    """
+    spin(settle_s)
+    deadline = time.monotonic() + linger_s
+    while True:
+        found = {t: n for t in graph_topics if (n := node.count_publishers(t)) > 0}
+        if not found or time.monotonic() >= deadline:
+            return found
+        spin(0.25)
 
 
 def write_reference_bag(scenario: Any, path: Path, chunk_s: float = 0.1) -> int:
@@ -259,22 +286,45 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     bag = args.record or Path('bags') / f'demo_{datetime.now():%Y_%m_%d-%H_%M_%S}'
     if bag.exists():
         return f"railmon demo: output folder '{bag}' already exists"
-    bag.parent.mkdir(parents=True, exist_ok=True)
     reference = args.reference_bag
+    if reference is None and (bag.parent / f'{bag.name}_reference').exists():
+        return f"railmon demo: reference folder '{bag.parent / f'{bag.name}_reference'}' already exists"
+    if reference is not None and not reference.exists():
+        return f'railmon demo: reference bag not found: {reference}'
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    rclpy.init()
+    node = rclpy.create_node('railmon_demo')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+
+    def spin(seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
+
+    foreign = foreign_publishers(node, spin)
+    if foreign:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
+        return ('railmon demo: another graph already publishes on this run\'s topics in '
+                f'ROS_DOMAIN_ID {domain} ('
+                + ', '.join(f'{t}: {n} publisher(s)' for t, n in foreign.items())
+                + '); its messages would mix with this run\'s. Stop it, or give this run a domain '
+                  'of its own (ROS_DOMAIN_ID=0..232, e.g. ROS_DOMAIN_ID=42 railmon demo ...)')
+
+    bag.parent.mkdir(parents=True, exist_ok=True)
     if reference is None:
         reference = bag.parent / f'{bag.name}_reference'
-        if reference.exists():
-            return f"railmon demo: reference folder '{reference}' already exists"
         print(f'railmon demo: simulating the healthy twin into {reference} (the features '
               'reference) ...')
         t0 = time.monotonic()
         n = write_reference_bag(scen, reference)
         print(f'railmon demo: reference of {n} blocks in {time.monotonic() - t0:.0f} s')
-    elif not reference.exists():
-        return f'railmon demo: reference bag not found: {reference}'
-
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     from diagnostic_msgs.msg import DiagnosticArray
 
@@ -291,8 +341,6 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         print(f'railmon demo: --rate 0: the features node queues up to {queue_size} blocks (the '
               f'whole run), the detector up to {input_queue_depth} feature records, and it keeps '
               f'{degree_buffer_m:g} m of accelerations for the degree models, so none is dropped')
-    rclpy.init()
-    node = rclpy.create_node('railmon_demo')
     reports: dict[str, Any] = {}
     truth: list[Any] = []
 
@@ -324,14 +372,6 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     node.create_subscription(GroundTruth, topics.GROUND_TRUTH,
                              lambda m: truth.append(ground_truth_from_msg(m)),
                              qos.GROUND_TRUTH.to_rclpy())
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-
-    def spin(seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=min(0.05, max(0.0, end - time.monotonic())))
-
     log_dir = bag.parent / f'{bag.name}_logs'
     rc = 0
     with Graph(log_dir=log_dir) as graph:
