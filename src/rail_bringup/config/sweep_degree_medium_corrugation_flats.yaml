@@ -2,7 +2,7 @@
 # 0.12 and 0.15 m) with wheel_flats on a seeded half of the defective runs: one flat on a wheelset drawn from 1-4,
 # either side, 30-80 mm long and 0.05-0.5 mm deep (smoothed form), at any phase; the twins have none. 756 runs and
 # their twins. With sweep_degree_corrugation_flats.yaml and sweep_degree_corrugation_short_flats.yaml the training
-# data of the flat-trained corrugation candidate (README_degree, "Flat-trained corrugation models"): the first
+# data of the second flat-trained corrugation candidate (README_degree, "Flat-trained corrugation models"; not shipped): the first
 # candidate lacked these 6 m corrugations and missed them on the stream.
 # Generate (about 6 min on 2 free cores):
 #   railmon dataset generate --config src/rail_bringup/config/sweep_degree_medium_corrugation_flats.yaml \
