@@ -137,3 +137,47 @@ def test_the_flat_wheelset_stand_in_is_off_unless_the_parameter_turns_it_on(ros,
     with pytest.raises(InvalidParameterTypeException, match="degree_flat_models"):   # rclpy checks the type
         DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
                                           Parameter('degree_flat_models', value='yes')])
+
+
+def test_a_wheelset_reading_its_vehicle_is_a_vehicle_warning(ros, model_dir):
+    """Wheelset 4 votes CA in every cell, the others normal (a flat wheel's bogie partner): the
+    node's `vehicle` diagnostics warn and name it; with the background off they stay OK."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from rail_detect.detector_node import DetectorNode
+    from rail_msgs.msg import TrackFeatures
+    from rail_msgs_py import qos, topics
+    from rail_msgs_py.codecs import track_features_to_msg
+
+    from stage1_helpers import fea2
+
+    rng = np.random.default_rng(3)
+    records = pass_over({}, 'fea2', 40, 5.0, rng)
+    for r in records:
+        if r.wheelset == 4:
+            r.values[:] = fea2('ca_mortar_disengagement', rng)
+    for cells, level, words in ((20, b'\x01', 'wheelset 4 reads its vehicle: ca_mortar_disengagement'),
+                                (0, b'\x00', 'every wheelset reads the track')):
+        det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
+                                                Parameter('wheel_wait_m', value=0.0),
+                                                Parameter('vehicle_background_cells', value=cells)])
+        src = ros.create_node('feature_source')
+        pub = src.create_publisher(TrackFeatures, topics.TRACK_FEATURES, qos.DATA.to_rclpy())
+        diags = []
+        src.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, diags.append, qos.DIAGNOSTICS.to_rclpy())
+        ex = SingleThreadedExecutor()
+        ex.add_node(det)
+        ex.add_node(src)
+        _spin(ex, lambda: pub.get_subscription_count() > 0, 10.0)
+        for r in records:
+            pub.publish(track_features_to_msg(r))
+            ex.spin_once(timeout_sec=0.01)
+        _spin(ex, lambda: det.detector.windows_seen['fea2'] >= len(records))
+        n = len(diags)
+        _spin(ex, lambda: len(diags) > n + 1)
+        vehicle = [s for a in diags[n:] for s in a.status if s.name == 'detector: vehicle'][-1]
+        assert vehicle.level == level and words in vehicle.message, vehicle.message
+        for node in (det, src):
+            node.destroy_node()

@@ -21,7 +21,8 @@ vehicle_background_cells : int, vehicle_background_fraction : float
     A wheelset that votes one support-defect class in at least this fraction (default 0.6) of
     its last this many decided cells (default 20, 100 m; 0 = off) where the other wheelsets
     vote normal reads its vehicle (a flat wheel's bogie partner): those votes count as
-    normal. See ``rail_detect.vehicle_background``; /diagnostics lists such wheelsets.
+    normal. See ``rail_detect.vehicle_background``; the ``vehicle`` diagnostics warn and
+    name such wheelsets.
 degree_model_path : str
     Directory of the stage-2 / stage-3 degree models ('' = the shipped ones; 'none' = no degree).
 reference_bag : str
@@ -150,6 +151,7 @@ class DetectorNode(Node):
         for name in DEFECT_CLASSES:
             self.updater.add(name, self._class_task(name))
         self.updater.add('input', self._input_task)
+        self.updater.add('vehicle', self._vehicle_task)
         self.updater.add('degree', self._degree_task)
         self.get_logger().info(f'models {self.models.version} from {self.models.path}; '
                                f'{self.config.n_wheelsets} wheelsets')
@@ -279,6 +281,22 @@ class DetectorNode(Node):
         status.add('pending', len(att.pending))
         return status
 
+    def _vehicle_task(self, status: diag.Status) -> diag.Status:
+        """Wheelsets whose support windows read their own vehicle (``vehicle_background``): a
+        vehicle-side fault such as a flat wheel's bogie partner, worth a look at the vehicle."""
+        det = self.detector
+        bg = det.vehicle_background
+        if bg:
+            status.summary(diag.WARN, '; '.join(
+                f'wheelset {w} reads its vehicle: {c} where the other wheelsets read normal '
+                '(its votes for it count as normal)' for w, c in bg.items()))
+        else:
+            status.summary(diag.OK, 'every wheelset reads the track')
+        status.add('vehicle_background', ', '.join(f'wheelset {w}: {c}' for w, c in bg.items()))
+        status.add('background_windows', det.background_windows)
+        status.add('flat_wheelsets', ', '.join(str(w) for w in sorted(det.flat_wheelsets)))
+        return status
+
     def _input_task(self, status: diag.Status) -> diag.Status:
         det = self.detector
         if det.windows_rejected or self.bad_messages:
@@ -298,9 +316,6 @@ class DetectorNode(Node):
         status.add('windows_rejected', det.windows_rejected)
         status.add('bad_messages', self.bad_messages)
         status.add('reports_published', self.published)
-        status.add('vehicle_background', ', '.join(f'wheelset {w}: {c}' for w, c in
-                                                   det.vehicle_background.items()))
-        status.add('background_windows', det.background_windows)
         status.add('latest_mileage_m', '' if math.isnan(det.latest_mileage_m)
                    else f'{det.latest_mileage_m:.1f}')
         return status
