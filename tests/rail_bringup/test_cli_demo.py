@@ -91,11 +91,30 @@ def test_foreign_publishers_waits_for_a_graph_that_is_leaving_and_names_one_that
     assert demo.foreign_publishers(_FakeNode({}), lambda s: None, settle_s=0.0) == {}
 
 
+def test_publishers_beyond_the_runs_own_are_another_graphs():
+    node = _FakeNode({'/rail/defects': [2], '/rail/features/track': [1], '/rail/axlebox/acceleration': [1]})
+    assert demo.excess_publishers(node, demo.OWN_BEFORE_TRAIN) == {'/rail/defects': 1,
+                                                                   '/rail/axlebox/acceleration': 1}
+    assert demo.excess_publishers(node, {**demo.OWN_RUNNING, '/rail/defects': 2}) == {}
+
+
+def test_a_graph_found_while_the_nodes_start_stops_the_wait():
+    class _Graph:
+        def exited(self):
+            return {}
+
+    node = _FakeNode({'/rail/defects': [1, 2]})  # the own detector, then a second one
+    with pytest.raises(demo.ForeignGraph) as info:
+        demo.wait_for_consumers(node, lambda s: None, _Graph(), timeout_s=5.0)
+    assert info.value.found == {'/rail/defects': 1}
+
+
 @pytest.mark.ros
 def test_a_demo_refuses_to_start_beside_another_graph_in_its_ros_domain(tmp_path, monkeypatch):
     """Two graphs in one ROS domain hear each other's topics: the second demo names the
     publishers and the domain, and writes nothing."""
     import os
+    import signal
     import subprocess
     import sys
 
@@ -115,6 +134,10 @@ def test_a_demo_refuses_to_start_beside_another_graph_in_its_ros_domain(tmp_path
         assert '/rail/defects: 1 publisher(s)' in msg
         assert f"ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID']}" in msg
         assert not (tmp_path / 'bags').exists()
-    finally:
-        other.kill()
-        other.wait()
+    finally:  # SIGINT: rclpy shuts down and the DDS participant says it leaves the domain
+        other.send_signal(signal.SIGINT)
+        try:
+            other.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            other.kill()
+            other.wait()

@@ -111,6 +111,7 @@ def wait_for_consumers(node: Any, spin: Any, graph: Any, timeout_s: float) -> in
 
     Returns the number of AxleBoxAcceleration subscribers then (recorder, features, and the
     detector when it buffers blocks for degree models), or None on timeout or when a node exited.
+    Raises ForeignGraph when the graph's topics have more publishers than this run's nodes.
     """
     from rail_msgs_py import topics
 
@@ -118,6 +119,9 @@ def wait_for_consumers(node: Any, spin: Any, graph: Any, timeout_s: float) -> in
     while time.monotonic() < deadline:
         if graph.exited():
             return None
+        extra = excess_publishers(node, OWN_BEFORE_TRAIN)
+        if extra:
+            raise ForeignGraph(extra)
         if (node.count_publishers(topics.DEFECTS) >= 1
                 and node.count_publishers(topics.TRACK_FEATURES) >= 1
                 and node.count_subscribers(topics.TRACK_FEATURES) >= 1
@@ -134,23 +138,57 @@ GRAPH_TOPICS = (graph_topic_names.ACCELERATION, graph_topic_names.TRACK_FEATURES
                 graph_topic_names.GROUND_TRUTH)
 
 
-def foreign_publishers(node: Any, spin: Any, settle_s: float = 1.5, linger_s: float = 5.0,
+class ForeignGraph(RuntimeError):
+    """Another graph publishes on this run's topics in its ROS domain (``found``: topic -> the
+    publishers beyond this run's own)."""
+
+    def __init__(self, found: Mapping[str, int]) -> None:
+        super().__init__(', '.join(f'{t}: {n}' for t, n in found.items()))
+        self.found = dict(found)
+
+
+def excess_publishers(node: Any, own: Mapping[str, int] | None = None,
+                      graph_topics: Sequence[str] = GRAPH_TOPICS) -> dict[str, int]:
+    """Publishers on the graph's topics beyond ``own`` (topic -> this run's publishers there,
+    default none): ``{topic: extra publishers}``."""
+    own = own or {}
+    return {t: n - own.get(t, 0) for t in graph_topics if (n := node.count_publishers(t)) > own.get(t, 0)}
+
+
+def foreign_publishers(node: Any, spin: Any, settle_s: float = 3.5, linger_s: float = 5.0,
                        graph_topics: Sequence[str] = GRAPH_TOPICS) -> dict[str, int]:
     """Publishers on the graph's topics before this run starts any node: another graph in the
     same ROS domain, whose messages would mix with this run's (two demos side by side read each
     other's accelerations and both print garbage).
 
-    Spins ``node`` for ``settle_s`` (discovery), then, while some remain, up to ``linger_s``
-    more (a graph that has just stopped leaves the DDS discovery a moment later). Returns
-    ``{topic: publishers}`` of those still there (empty: the domain is free).
+    Spins ``node`` for ``settle_s`` (discovery: Fast DDS announces a participant every 3 s, and
+    a first exchange is sometimes missed), then, while some remain, up to ``linger_s`` more (a
+    graph that has just stopped leaves the DDS discovery a moment later). Returns ``{topic:
+    publishers}`` of those still there (empty: the domain is free). The demo goes on checking
+    while it runs (:func:`excess_publishers`), for a graph found later or started later.
     """
     spin(settle_s)
     deadline = time.monotonic() + linger_s
     while True:
-        found = {t: n for t in graph_topics if (n := node.count_publishers(t)) > 0}
+        found = excess_publishers(node, None, graph_topics)
         if not found or time.monotonic() >= deadline:
             return found
         spin(0.25)
+
+
+def foreign_graph_message(found: Mapping[str, int], when: str) -> str:
+    """The demo's error for another graph in its ROS domain."""
+    domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
+    return (f'railmon demo: another graph publishes on this run\'s topics in ROS_DOMAIN_ID {domain} {when} ('
+            + ', '.join(f'{t}: {n} publisher(s)' for t, n in found.items())
+            + '); its messages would mix with this run\'s. Stop it, or give this run a domain '
+              'of its own (ROS_DOMAIN_ID=0..232, e.g. ROS_DOMAIN_ID=42 railmon demo ...)')
+
+
+#: This run's own publishers once its detector and features node are up, and once it runs.
+OWN_BEFORE_TRAIN = {graph_topic_names.DEFECTS: 1, graph_topic_names.TRACK_FEATURES: 1,
+                    graph_topic_names.WHEEL_REVOLUTION_FEATURES: 1}
+OWN_RUNNING = {**OWN_BEFORE_TRAIN, graph_topic_names.ACCELERATION: 1, graph_topic_names.GROUND_TRUTH: 1}
 
 
 def write_reference_bag(scenario: Any, path: Path, chunk_s: float = 0.1) -> int:
@@ -310,12 +348,7 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-        domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
-        return ('railmon demo: another graph already publishes on this run\'s topics in '
-                f'ROS_DOMAIN_ID {domain} ('
-                + ', '.join(f'{t}: {n} publisher(s)' for t, n in foreign.items())
-                + '); its messages would mix with this run\'s. Stop it, or give this run a domain '
-                  'of its own (ROS_DOMAIN_ID=0..232, e.g. ROS_DOMAIN_ID=42 railmon demo ...)')
+        return foreign_graph_message(foreign, 'before this run started')
 
     bag.parent.mkdir(parents=True, exist_ok=True)
     if reference is None:
@@ -374,6 +407,7 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
                              qos.GROUND_TRUTH.to_rclpy())
     log_dir = bag.parent / f'{bag.name}_logs'
     rc = 0
+    foreign_msg = ''
     with Graph(log_dir=log_dir) as graph:
         from rail_bringup.cli.run import resolve_executable
         graph.start('recorder', [resolve_executable('rail_bringup', 'railmon'), 'bag', 'record',
@@ -398,8 +432,13 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
         graph.start(NodeSpec('rail_features', 'features', 'features', common))
         # The detector loads its models and the features node its reference first (seconds, more
         # on a loaded machine): the train starts when both are up, so neither misses a block.
-        accel_listeners = wait_for_consumers(node, spin, graph, args.timeout)
-        if accel_listeners is None:
+        try:
+            accel_listeners = wait_for_consumers(node, spin, graph, args.timeout)
+        except ForeignGraph as exc:
+            accel_listeners, foreign_msg = None, foreign_graph_message(exc.found, 'as its nodes started')
+        if foreign_msg:
+            rc = 1
+        elif accel_listeners is None:
             rc = 1
             print(f'railmon demo: the features and detector nodes did not come up in '
                   f'{args.timeout:g} s (or exited: {graph.exited()}); logs in {log_dir}')
@@ -422,6 +461,10 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
                 if time.monotonic() > deadline:
                     rc = 1
                     print(f'railmon demo: timed out after {args.timeout:g} s')
+                    break
+                extra = excess_publishers(node, OWN_RUNNING)
+                if extra:
+                    rc, foreign_msg = 1, foreign_graph_message(extra, 'while this run ran')
                     break
             sim_rc = graph.exited().get('simulator')
             if sim_rc not in (None, 0):
@@ -466,6 +509,8 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
+    if foreign_msg:  # the reports would mix both graphs' data
+        return f'{foreign_msg}; the bag so far: {bag}'
 
     print()
     for name, (level, message) in sorted(warnings.items()):
