@@ -306,9 +306,9 @@ class StreamingDetector:
             res = WindowResult(vec.wheelset, vec.mileage_start_m, vec.mileage_end_m,
                                self._c2_classes, p)
             key = _cell_key(vec.mileage_start_m, self.config.support_hop_m)
-            self._supp_cells.setdefault(key, [])
-            self._supp_cells[key].append(self._c2_classes[int(np.argmax(p))])
-            self._background.record(key, vec.wheelset, self._c2_classes[int(np.argmax(p))])
+            label = self._c2_classes[int(np.argmax(p))]
+            self._supp_cells.setdefault(key, []).append(label)
+            self._background.record(key, vec.wheelset, label)
             self._supp_pending.append(res)
             out = []
         self._expire_corr_cells()
@@ -533,11 +533,11 @@ class StreamingDetector:
                 key - j in self._dip_keys for j in range(1, 1 + max(1, int(math.ceil(
                     self.config.dip_ringing_s * self._speed_mps / self.config.support_hop_m)))))
             flat = res.wheelset in self._flat_wheelsets
-            if not flat and self._c2_classes[int(np.argmax(res.probabilities))] == \
-                    self._background.background(res.wheelset, key, self._flat_wheelsets):
-                flat = True  # its vehicle's background, not the track's support condition
-                self.background_windows += 1
-            if any(self._corr_decided.get(c, False) for c in cells) or ringing or flat:
+            # a vote for its wheelset's vehicle background says nothing about the track either
+            vehicle = not flat and self._c2_classes[int(np.argmax(res.probabilities))] == \
+                self._background.background(res.wheelset, key, self._flat_wheelsets)
+            self.background_windows += vehicle
+            if any(self._corr_decided.get(c, False) for c in cells) or ringing or flat or vehicle:
                 res = WindowResult(res.wheelset, res.mileage_start_m, res.mileage_end_m,
                                    res.classes, normal)
             out += self._span_events(self._supp.add(res), None)
