@@ -109,8 +109,9 @@ def wait_for_consumers(node: Any, spin: Any, graph: Any, timeout_s: float) -> in
     """Wait until the detector (its DefectReport publisher) and the features node (its
     TrackFeatures publisher and AxleBoxAcceleration subscription) are up; spins ``node`` meanwhile.
 
-    Returns the number of AxleBoxAcceleration subscribers then (recorder, features, and the
-    detector when it buffers blocks for degree models), or None on timeout or when a node exited.
+    Returns the number of AxleBoxAcceleration subscribers the simulator must wait for: those
+    seen then (features, and the detector when it buffers blocks for degree models) and the
+    recorder; None on timeout or when a node exited.
     Raises ForeignGraph when the graph's topics have more publishers than this run's nodes.
     """
     from rail_msgs_py import topics
@@ -126,8 +127,12 @@ def wait_for_consumers(node: Any, spin: Any, graph: Any, timeout_s: float) -> in
                 and node.count_publishers(topics.TRACK_FEATURES) >= 1
                 and node.count_subscribers(topics.TRACK_FEATURES) >= 1
                 and node.count_subscribers(topics.ACCELERATION) >= 2):
-            spin(1.0)  # the recorder subscribes to each topic it discovers
-            return max(2, node.count_subscribers(topics.ACCELERATION))
+            spin(1.0)  # the detector's subscription may be discovered after its publisher
+            # + 1: the recorder, which subscribes to a topic once it has a publisher (rosbag2's
+            # rule), so only after the simulator starts; counting it makes the simulator wait
+            # until every consumer has matched (features, detector and recorder; without it the
+            # recorder could match before a slow features node, which then lost the first blocks)
+            return node.count_subscribers(topics.ACCELERATION) + 1
         spin(0.2)
     return None
 
