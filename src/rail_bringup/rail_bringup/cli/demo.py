@@ -28,7 +28,7 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from rail_bringup.graph import Graph, NodeSpec, missing_executables, wait_until
-from rail_msgs_py import topics as graph_topic_names
+from rail_msgs_py import topics
 from rail_msgs_py.qos import DATA_DEPTH
 
 NODE_PACKAGES = (('rail_sim', 'simulator'), ('rail_features', 'features'),
@@ -114,8 +114,6 @@ def wait_for_consumers(node: Any, spin: Any, graph: Any, timeout_s: float) -> in
     recorder; None on timeout or when a node exited.
     Raises ForeignGraph when the graph's topics have more publishers than this run's nodes.
     """
-    from rail_msgs_py import topics
-
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if graph.exited():
@@ -138,9 +136,9 @@ def wait_for_consumers(node: Any, spin: Any, graph: Any, timeout_s: float) -> in
 
 
 #: The railmon topics a second graph in the same ROS domain would publish on.
-GRAPH_TOPICS = (graph_topic_names.ACCELERATION, graph_topic_names.TRACK_FEATURES,
-                graph_topic_names.WHEEL_REVOLUTION_FEATURES, graph_topic_names.DEFECTS,
-                graph_topic_names.GROUND_TRUTH)
+GRAPH_TOPICS = (topics.ACCELERATION, topics.TRACK_FEATURES,
+                topics.WHEEL_REVOLUTION_FEATURES, topics.DEFECTS,
+                topics.GROUND_TRUTH)
 
 
 class ForeignGraph(RuntimeError):
@@ -191,9 +189,9 @@ def foreign_graph_message(found: Mapping[str, int], when: str) -> str:
 
 
 #: This run's own publishers once its detector and features node are up, and once it runs.
-OWN_BEFORE_TRAIN = {graph_topic_names.DEFECTS: 1, graph_topic_names.TRACK_FEATURES: 1,
-                    graph_topic_names.WHEEL_REVOLUTION_FEATURES: 1}
-OWN_RUNNING = {**OWN_BEFORE_TRAIN, graph_topic_names.ACCELERATION: 1, graph_topic_names.GROUND_TRUTH: 1}
+OWN_BEFORE_TRAIN = {topics.DEFECTS: 1, topics.TRACK_FEATURES: 1,
+                    topics.WHEEL_REVOLUTION_FEATURES: 1}
+OWN_RUNNING = {**OWN_BEFORE_TRAIN, topics.ACCELERATION: 1, topics.GROUND_TRUTH: 1}
 
 
 def write_reference_bag(scenario: Any, path: Path, chunk_s: float = 0.1) -> int:
@@ -204,7 +202,6 @@ def write_reference_bag(scenario: Any, path: Path, chunk_s: float = 0.1) -> int:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     from rail_features.reference import healthy_twin
-    from rail_msgs_py import topics
     from rail_msgs_py.codecs import acceleration_to_msg
     from rail_msgs_py.typestore import rail_typestore
     from rail_sim.streaming import stream_scenario
@@ -330,8 +327,9 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
     if bag.exists():
         return f"railmon demo: output folder '{bag}' already exists"
     reference = args.reference_bag
-    if reference is None and (bag.parent / f'{bag.name}_reference').exists():
-        return f"railmon demo: reference folder '{bag.parent / f'{bag.name}_reference'}' already exists"
+    twin = bag.parent / f'{bag.name}_reference'  # where the healthy twin goes without --reference-bag
+    if reference is None and twin.exists():
+        return f"railmon demo: reference folder '{twin}' already exists"
     if reference is not None and not reference.exists():
         return f'railmon demo: reference bag not found: {reference}'
 
@@ -357,7 +355,7 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
 
     bag.parent.mkdir(parents=True, exist_ok=True)
     if reference is None:
-        reference = bag.parent / f'{bag.name}_reference'
+        reference = twin
         print(f'railmon demo: simulating the healthy twin into {reference} (the features '
               'reference) ...')
         t0 = time.monotonic()
@@ -368,7 +366,7 @@ def cmd_demo(args: argparse.Namespace) -> int | str:
 
     from rail_detect.scoring import score_reports
     from rail_msgs.msg import DefectReport, GroundTruth
-    from rail_msgs_py import qos, topics
+    from rail_msgs_py import qos
     from rail_msgs_py.codecs import defect_from_msg, ground_truth_from_msg
     from rail_msgs_py.mileage import format_mileage
 
