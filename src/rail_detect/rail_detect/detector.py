@@ -207,8 +207,7 @@ class StreamingDetector:
         self._wheel_reported: dict[tuple[int, str], tuple[str, int]] = {}
         self._flat_wheelsets: set[int] = set()
         self._wheel_judged_m: dict[int, float] = {}          # wheelset -> judged up to (m)
-        self._background = VehicleBackground(max(2, c.n_wheelsets), c.vehicle_background_cells
-                                             if c.n_wheelsets >= 2 else 0,
+        self._background = VehicleBackground(c.n_wheelsets, c.vehicle_background_cells,
                                              c.vehicle_background_fraction)
         #: Support windows whose vote counted as normal because it was their wheelset's
         #: vehicle background (see :attr:`vehicle_background`).

@@ -31,7 +31,8 @@ class VehicleBackground:
     Parameters
     ----------
     n_wheelsets : int
-        Wheelsets of the vehicle; a cell is decided when all of them have voted.
+        Wheelsets of the vehicle; a cell is decided when all of them have voted (with one, the
+        background is off: there are no others to compare).
     cells : int
         Decided cells of history per judgement (0 turns the background off).
     fraction : float
@@ -42,14 +43,14 @@ class VehicleBackground:
 
     def __init__(self, n_wheelsets: int, cells: int = 20, fraction: float = 0.6,
                  normal_label: str = 'normal') -> None:
-        if n_wheelsets < 2:
-            raise ValueError(f'n_wheelsets: a background needs >= 2 wheelsets, got {n_wheelsets}')
+        if n_wheelsets < 1:
+            raise ValueError(f'n_wheelsets: must be >= 1, got {n_wheelsets}')
         if cells < 0:
             raise ValueError(f'cells: must be >= 0 (0 = off), got {cells}')
         if not 0 < fraction <= 1:
             raise ValueError(f'fraction: must be in (0, 1], got {fraction}')
         self.n_wheelsets = int(n_wheelsets)
-        self.cells = int(cells)
+        self.cells = int(cells) if n_wheelsets >= 2 else 0  # one wheelset has no others to compare
         self.fraction = float(fraction)
         self.normal_label = normal_label
         self._votes: dict[int, dict[int, str]] = {}  # cell key -> wheelset -> voted class
