@@ -23,17 +23,27 @@ os.environ.setdefault('MKL_NUM_THREADS', '1')
 import argparse  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+SCENARIO = Path(__file__).resolve().parents[1] / 'src' / 'rail_bringup' / 'scenarios' / 'fastener_looseness_wheel_flat.yaml'
+
 
 def scenario(track_m: float, speed_kmh: float):
+    """The built-in scenario of loose fasteners met by a flat wheel, on CRH2 with the flat 0.3 mm
+    deep (the case of a false CA report without the rule); the fasteners mid-track."""
+    import yaml
+
     from rail_sim.scenario import parse_scenario
 
-    return parse_scenario({
-        'name': 'bench_stage1', 'vehicle': 'CRH2', 'speed_kmh': speed_kmh, 'sampling_hz': 10000, 'seed': 1,
-        'track': {'type': 'crts2_slab', 'length_m': track_m, 'start_mileage_m': 123400,
-                  'irregularity': {'psd': 'chinese_hsr', 'seed': 7}},
-        'noise': {'white_percent': 3},
-        'defects': [{'type': 'fastener_looseness', 'start_m': 0.5 * track_m, 'count': 8, 'rail': 'left'},
-                    {'type': 'wheel_flat', 'wheelset': 3, 'side': 'right', 'length_mm': 50, 'depth_mm': 0.3}]})
+    d = yaml.safe_load(SCENARIO.read_text())
+    d.update(name='bench_stage1', vehicle='CRH2', speed_kmh=speed_kmh)
+    d['track']['length_m'] = track_m
+    for defect in d['defects']:
+        if defect['type'] == 'wheel_flat':
+            defect['depth_mm'] = 0.3
+        else:
+            defect['start_m'] = 0.5 * track_m
+    return parse_scenario(d, str(SCENARIO))
 
 
 def make_records(scen) -> list:
@@ -50,7 +60,8 @@ def make_records(scen) -> list:
     return out + ex.flush()
 
 
-def run(models, records, config) -> tuple[float, int, int]:
+def run(models, records, config) -> tuple[float, list[str], int]:
+    """CPU s, the final reports' types, the windows the rule turned."""
     from rail_detect.detector import StreamingDetector
 
     det = StreamingDetector(models, config)
