@@ -35,7 +35,7 @@ VEHICLES = ('CRH3', 'CRH2')
 GRID_M = np.arange(START_M - 1.0, START_M + 11.0, 0.01)
 
 
-def _simulate(args: tuple[str, float, int, int]) -> tuple[tuple, np.ndarray, np.ndarray, np.ndarray]:
+def _simulate(args: tuple[str, float, int, int]) -> tuple[tuple, np.ndarray]:
     from rail_sim.simulate import SimulationConfig, simulate
     vehicle, speed, seed, count = args
     defects = () if count == 0 else (
@@ -43,13 +43,11 @@ def _simulate(args: tuple[str, float, int, int]) -> tuple[tuple, np.ndarray, np.
     r = simulate(SimulationConfig(vehicle=vehicle, speed_kmh=speed, length_m=40, start_m=30.0,
                                   psd='chinese_hsr', irregularity_seed=seed, defects=defects,
                                   rate_hz=10000.0, noise_percent=0.0))
-    return args, r.mileage_m.astype(float), r.acc_vertical.astype(float), r.acc_lateral.astype(float)
-
-
-def _on_grid(run: tuple[np.ndarray, np.ndarray, np.ndarray], channel: int) -> np.ndarray:
-    """(4, len(GRID_M)) accelerations of channel 1 (vertical) or 2 (lateral), m/s^2."""
-    m, sig = run[0], run[channel]
-    return np.stack([np.interp(GRID_M, m[w], sig[w]) for w in range(sig.shape[0])])
+    m = r.mileage_m.astype(float)
+    # (channel, wheelset, GRID_M): vertical and lateral accelerations on the distance grid, m/s^2
+    grid = np.stack([np.stack([np.interp(GRID_M, m[w], acc[w]) for w in range(acc.shape[0])])
+                     for acc in (r.acc_vertical, r.acc_lateral)])
+    return args, grid
 
 
 def _misfit(a: np.ndarray, b: np.ndarray) -> float:
@@ -65,22 +63,22 @@ def contrast(workers: int = 1) -> list[dict]:
     """One row per (speed, seed, count); see the module docstring."""
     grid = list(itertools.product(VEHICLES, SPEEDS_KMH, SEEDS, (0,) + COUNTS))
     with ProcessPoolExecutor(workers) as ex:
-        runs = {a: (m, v, lat) for a, m, v, lat in ex.map(_simulate, grid)}
+        runs = dict(ex.map(_simulate, grid))
 
     def residual(veh: str, speed: float, seed: int, count: int, ch: int) -> np.ndarray:
-        return _on_grid(runs[(veh, speed, seed, count)], ch) - _on_grid(runs[(veh, speed, seed, 0)], ch)
+        return runs[(veh, speed, seed, count)][ch] - runs[(veh, speed, seed, 0)][ch]
 
     rows = []
     for speed, seed, count in itertools.product(SPEEDS_KMH, SEEDS, COUNTS):
         row: dict = {'speed_kmh': speed, 'seed': seed, 'count': count}
-        for name, ch in (('vertical', 1), ('lateral', 2)):
+        for name, ch in (('vertical', 0), ('lateral', 1)):
             a, b = residual('CRH3', speed, seed, count, ch), residual('CRH2', speed, seed, count, ch)
             ratio = _rms(b) / _rms(a)
-            ref = _rms(_on_grid(runs[('CRH2', speed, seed, 0)], ch)) / _rms(_on_grid(runs[('CRH3', speed, seed, 0)], ch))
+            ref = _rms(runs[('CRH2', speed, seed, 0)][ch]) / _rms(runs[('CRH3', speed, seed, 0)][ch])
             row[name] = {'vehicle_misfit': _misfit(a, b), 'rms_ratio': ratio, 'reference_rms_ratio': ref,
                          'rms_ratio_after_reference_normalise': ratio / ref}
         other = SEEDS[(SEEDS.index(seed) + 1) % len(SEEDS)]
-        row['track_misfit_vertical'] = {v: _misfit(residual(v, speed, seed, count, 1), residual(v, speed, other, count, 1))
+        row['track_misfit_vertical'] = {v: _misfit(residual(v, speed, seed, count, 0), residual(v, speed, other, count, 0))
                                         for v in VEHICLES}
         rows.append(row)
     return rows
