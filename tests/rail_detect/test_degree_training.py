@@ -267,3 +267,22 @@ def test_resume_refuses_other_data_and_keeps_an_early_stop(tmp_path):
     _, h2 = fit_degree_model(X, y, epochs=40, lr=0.0, patience=2, checkpoint_dir=tmp_path / 'stop',
                              resume=True, **kw)
     assert h2['stopped_early'] and h2['epoch'] == h['epoch'] and h2['best_epoch'] == h['best_epoch']
+
+
+def test_the_start_shift_head_learns_where_the_crop_starts_and_leaves_the_classifier_alone():
+    """offset_weight adds a start-shift regression on the adaptation features; on bursts whose
+    start moves with the crop it learns the shift (a constant guess errs by 8 samples on average)."""
+    widths, L, margin = [12, 24, 36], 128, 16
+    X, y = _bursts(24, 0, widths, L, margin)
+    kw = dict(num_classes=3, val_fraction=0.25, epochs=40, batch_size=8, lr=3e-3, patience=40,
+              model_kwargs=dict(TINY, head_positions=8), seed=0, progress=False, num_threads=1,
+              crop_length=L)
+    model, hist = fit_degree_model(X, y, offset_weight=1.0, **kw)
+    assert hist["val_offset_mae"][0] > 2 * min(hist["val_offset_mae"])
+    assert min(hist["val_offset_mae"]) < 4.0
+    assert len(hist["val_offset_mae"]) == len(hist["epoch"])
+    assert set(model.state_dict()) == set(fit_degree_model(X, y, **dict(kw, epochs=1))[0].state_dict())
+    with pytest.raises(ValueError, match="offset_weight"):
+        fit_degree_model(X[..., :L], y, offset_weight=1.0, **dict(kw, crop_length=None))
+    with pytest.raises(ValueError, match="offset_weight"):
+        fit_degree_model(X, y, offset_weight=-1.0, **kw)

@@ -233,6 +233,7 @@ def fit_degree_model(
     select_on: str = "val_loss",
     crop_length: int | None = None,
     crop_rms_normalise: bool = False,
+    offset_weight: float = 0.0,
     resume: bool = False,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 degree network.
@@ -282,6 +283,13 @@ def fit_degree_model(
     crop_rms_normalise : bool, default False
         Normalise each crop by its own reference RMS (``crop_inputs(rms_normalise=True)``), for
         inputs built with :attr:`~rail_detect.degree_data.DegreeSpanConfig.reference_rms_normalise`.
+    offset_weight : float, default 0.0
+        With ``crop_length``: add ``offset_weight`` x smooth-L1 (beta 0.1) of each training crop's
+        start shift (its offset from the centred crop, as a fraction of the largest shift, in
+        [-1, 1]), predicted by a linear head on the adaptation features (``model.features``;
+        needs ``model.head.fc3`` / ``model.head.drop``). The head is used only in training: the
+        returned model is the classifier alone. ``history["val_offset_mae"]`` gives the head's
+        mean absolute error on the validation crops, in samples.
     resume : bool, default False
         Go on from ``checkpoint_dir/last.pt`` when it is there: weights, optimizer, learning-rate
         schedule, random streams, best epoch and patience count, so that a run cut off (or
@@ -312,6 +320,11 @@ def fit_degree_model(
     crop = full if crop_length is None else int(crop_length)
     if not 1 <= crop <= full:
         raise ValueError(f"crop_length must be in 1..{full} (the input length); got {crop_length!r}")
+    if offset_weight < 0 or (offset_weight > 0 and crop == full):
+        raise ValueError(f"offset_weight must be >= 0, and > 0 only with crop_length < {full} "
+                         f"(a start shift to learn); got {offset_weight!r} with crop_length {crop_length!r}")
+    if offset_weight > 0 and resume:
+        raise ValueError("offset_weight does not resume (its head is not checkpointed)")
     dev = resolve_device(device)
     train_idx, val_idx = stratified_split(ya, val_fraction, seed)
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
@@ -328,14 +341,19 @@ def fit_degree_model(
         if hasattr(model, "set_input_scale"):
             model.set_input_scale(channel_rms(centre[train_idx]))
         model = model.to(dev)
-        opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
+        params = list(model.parameters())
+        offset_head = None
+        if offset_weight > 0:
+            offset_head = nn.Linear(model.head.fc3.in_features, 1).to(dev)
+            params += list(offset_head.parameters())
+        opt = torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay)
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(2, patience // 2))
         rng = np.random.default_rng(seed + 1)
         Xtr, ytr = Xt[train_idx], yt[train_idx]
         Xva, yva = Xt[val_idx], yt[val_idx]
         if spare:
-            Xva = crop_inputs(Xva, np.random.default_rng(seed + 2).integers(0, spare + 1, len(val_idx)), crop,
-                              crop_rms_normalise)
+            val_offsets = np.random.default_rng(seed + 2).integers(0, spare + 1, len(val_idx))
+            Xva = crop_inputs(Xva, val_offsets, crop, crop_rms_normalise)
         hist: dict[str, list[float]] = {k: [] for k in
                                         ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "time_s")}
         best_loss, best_acc, best_epoch, best_state, bad = math.inf, -1.0, 0, None, 0
@@ -367,10 +385,17 @@ def fit_degree_model(
                     continue
                 xb, yb = Xtr[bi], ytr[bi].to(dev)
                 if spare:
-                    xb = crop_inputs(xb, rng.integers(0, spare + 1, len(bi)), crop, crop_rms_normalise)
+                    offsets = rng.integers(0, spare + 1, len(bi))
+                    xb = crop_inputs(xb, offsets, crop, crop_rms_normalise)
                 xb = xb.to(dev)
-                logits = model(xb)
-                loss = F.cross_entropy(logits, yb)
+                if offset_head is None:
+                    logits = model(xb)
+                    loss = F.cross_entropy(logits, yb)
+                else:
+                    feats, logits = _features_and_logits(model, xb)
+                    shift = torch.as_tensor(_offset_target(offsets, spare), dtype=feats.dtype, device=dev)
+                    loss = F.cross_entropy(logits, yb) + offset_weight * F.smooth_l1_loss(
+                        offset_head(feats).squeeze(1), shift, beta=0.1)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -381,6 +406,9 @@ def fit_degree_model(
             if len(val_idx):
                 val_loss, val_acc = _evaluate(model, Xva, yva, dev, 2 * batch_size)
                 monitored = val_loss
+                if offset_head is not None:
+                    hist.setdefault("val_offset_mae", []).append(
+                        _offset_mae(model, offset_head, Xva, val_offsets, spare, dev, 2 * batch_size))
             else:
                 val_loss, val_acc = float("nan"), float("nan")
                 monitored = train_loss
@@ -429,6 +457,24 @@ def fit_degree_model(
     history.update(best_epoch=best_epoch, stopped_early=stopped_early, device=str(dev),
                    train_indices=train_idx.tolist(), val_indices=val_idx.tolist())
     return model, history
+
+
+def _offset_target(offsets: np.ndarray, spare: int) -> np.ndarray:
+    """Crop offsets as start shifts from the centred crop, a fraction of the largest shift."""
+    half = spare // 2
+    return (np.asarray(offsets, dtype=float) - half) / max(half, 1)
+
+
+@torch.no_grad()
+def _offset_mae(model: nn.Module, head: nn.Module, X: Tensor, offsets: np.ndarray, spare: int,
+                device: torch.device, batch_size: int) -> float:
+    """Mean absolute error of the start-shift head on crops ``X`` cut at ``offsets``, in samples."""
+    model.eval()
+    head.eval()
+    pred = torch.cat([head(_features_and_logits(model, X[i:i + batch_size].to(device))[0]).squeeze(1).cpu()
+                      for i in range(0, X.shape[0], batch_size)]).double().numpy()
+    head.train()
+    return float(np.mean(np.abs(pred - _offset_target(offsets, spare))) * max(spare // 2, 1))
 
 
 @torch.no_grad()
