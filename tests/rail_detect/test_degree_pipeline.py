@@ -286,3 +286,9 @@ def test_confusion_errors_by_hand():
     assert bias == pytest.approx((2 * 2 - 2 * 1) / 10)
     with pytest.raises(ValueError, match="non-empty square"):
         confusion_errors(np.zeros((15, 15)), "fastener_looseness")
+
+
+def test_settings_check_the_start_shift_weight_and_record_it():
+    assert DegreeTrainSettings(offset_weight=1.0).to_dict()["offset_weight"] == 1.0
+    with pytest.raises(ValueError, match="offset_weight"):
+        DegreeTrainSettings(offset_weight=-0.5)

@@ -286,3 +286,17 @@ def test_the_start_shift_head_learns_where_the_crop_starts_and_leaves_the_classi
         fit_degree_model(X[..., :L], y, offset_weight=1.0, **dict(kw, crop_length=None))
     with pytest.raises(ValueError, match="offset_weight"):
         fit_degree_model(X, y, offset_weight=-1.0, **kw)
+
+
+def test_a_run_with_the_start_shift_target_resumes_as_the_uninterrupted_run(tmp_path):
+    X, y = _spans(6, seed=4, freqs=[0.08, 0.1])
+    kw = dict(num_classes=2, val_fraction=0.25, batch_size=4, lr=3e-3, patience=50, seed=5, progress=False,
+              num_threads=1, model_kwargs=dict(TINY, dropout=0.3), crop_length=200, offset_weight=1.0)
+    whole, h_whole = fit_degree_model(X, y, epochs=5, checkpoint_dir=tmp_path / 'whole', **kw)
+    fit_degree_model(X, y, epochs=2, checkpoint_dir=tmp_path / 'cut', **kw)
+    resumed, h_res = fit_degree_model(X, y, epochs=5, checkpoint_dir=tmp_path / 'cut', resume=True, **kw)
+    np.testing.assert_array_equal(h_res['val_offset_mae'], h_whole['val_offset_mae'])
+    for (k, a), (_, b) in zip(whole.state_dict().items(), resumed.state_dict().items()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=k)
+    with pytest.raises(ValueError, match="offset_weight"):  # a checkpoint written without the target
+        fit_degree_model(X, y, epochs=6, checkpoint_dir=tmp_path / 'cut', resume=True, **dict(kw, offset_weight=0.0))

@@ -91,6 +91,10 @@ class DegreeTrainSettings:
     epochs, batch_size, lr, weight_decay, patience, val_fraction : stage-2 schedule
     select_on : {"val_loss", "val_accuracy"}
         What picks the best epoch of stage 2 (:func:`~rail_detect.degree_training.fit_degree_model`).
+    offset_weight : float, default 0.0
+        Stage 2 on inputs with start-jitter margins: weight of the auxiliary start-shift
+        regression (:func:`~rail_detect.degree_training.fit_degree_model`); the model is the
+        classifier alone either way. 0: cross-entropy only.
     transfer_epochs, transfer_lr : stage-3 schedule
     k_scale : tuple of 3 floats
         Multipliers applied to a method's (k1, k2, k3) (MFMM weights = k_scale).
@@ -123,6 +127,7 @@ class DegreeTrainSettings:
     weight_decay: float = 1e-4
     patience: int = 12
     select_on: str = "val_loss"
+    offset_weight: float = 0.0
     val_fraction: float = 0.2
     transfer_epochs: int = 15
     transfer_lr: float = 5e-4
@@ -138,6 +143,8 @@ class DegreeTrainSettings:
             raise ValueError(f"ensemble must be an integer >= 1 (members of a seed ensemble); got {self.ensemble!r}")
         if not isinstance(self.jobs, int) or self.jobs < 1:
             raise ValueError(f"jobs must be an integer >= 1 (processes for ensemble members); got {self.jobs!r}")
+        if not self.offset_weight >= 0:
+            raise ValueError(f"offset_weight must be >= 0 (0: no start-shift target); got {self.offset_weight!r}")
 
     def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of the network constructors."""
@@ -244,7 +251,7 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         crop_length=train.X.shape[-1] - 2 * train.margin, crop_rms_normalise=train.config.reference_rms_normalise,
         val_fraction=st.val_fraction, epochs=st.epochs, batch_size=st.batch_size, lr=st.lr,
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
-        checkpoint_dir=checkpoint_dir, resume=resume,
+        offset_weight=st.offset_weight, checkpoint_dir=checkpoint_dir, resume=resume,
         progress=progress, device=device, num_threads=st.num_threads)
 
 

@@ -287,8 +287,8 @@ def fit_degree_model(
         With ``crop_length``: add ``offset_weight`` x smooth-L1 (beta 0.1) of each training crop's
         start shift (its offset from the centred crop, as a fraction of the largest shift, in
         [-1, 1]), predicted by a linear head on the adaptation features (``model.features``;
-        needs ``model.head.fc3`` / ``model.head.drop``). The head is used only in training: the
-        returned model is the classifier alone. ``history["val_offset_mae"]`` gives the head's
+        needs ``model.head.fc3`` / ``model.head.drop``). The head is used only in training (and
+        kept in ``last.pt`` for ``resume``): the returned model is the classifier alone. ``history["val_offset_mae"]`` gives the head's
         mean absolute error on the validation crops, in samples.
     resume : bool, default False
         Go on from ``checkpoint_dir/last.pt`` when it is there: weights, optimizer, learning-rate
@@ -323,8 +323,6 @@ def fit_degree_model(
     if offset_weight < 0 or (offset_weight > 0 and crop == full):
         raise ValueError(f"offset_weight must be >= 0, and > 0 only with crop_length < {full} "
                          f"(a start shift to learn); got {offset_weight!r} with crop_length {crop_length!r}")
-    if offset_weight > 0 and resume:
-        raise ValueError("offset_weight does not resume (its head is not checkpointed)")
     dev = resolve_device(device)
     train_idx, val_idx = stratified_split(ya, val_fraction, seed)
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
@@ -362,6 +360,9 @@ def fit_degree_model(
         if resume and (ckpt / "last.pt").exists():
             saved = _load_resume_state(ckpt / "last.pt", n, len(train_idx), len(val_idx))
             r = saved["resume"]
+            if (offset_head is None) != (r.get("offset_head") is None):
+                raise ValueError(f"{ckpt / 'last.pt'} was written with offset_weight "
+                                 f"{'> 0' if r.get('offset_head') is not None else '0'}; resume it the same way")
             model.load_state_dict(saved["state_dict"])
             opt.load_state_dict(saved["optimizer"])
             sched.load_state_dict(r["scheduler"])
@@ -369,6 +370,8 @@ def fit_degree_model(
             torch.set_rng_state(r["torch_rng"])
             best_loss, best_acc, best_epoch, bad = r["best_loss"], r["best_acc"], r["best_epoch"], r["bad"]
             best_state, stopped_early = r["best_state"], bool(r["stopped_early"])
+            if offset_head is not None:
+                offset_head.load_state_dict(r["offset_head"])
             hist = {k: list(v) for k, v in saved["history"].items()}
             hist["epoch"] = [int(e) for e in hist["epoch"]]
             first_epoch = int(saved["epoch"]) + 1
@@ -436,7 +439,8 @@ def fit_degree_model(
                     "torch_rng": torch.get_rng_state(), "best_loss": best_loss, "best_acc": best_acc,
                     "best_epoch": best_epoch, "bad": bad, "stopped_early": stopped_early,
                     "best_state": best_state, "n_samples": n, "n_train": len(train_idx),
-                    "n_val": len(val_idx)})
+                    "n_val": len(val_idx),
+                    "offset_head": None if offset_head is None else offset_head.state_dict()})
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(loss=f"{train_loss:.3f}", acc=f"{train_acc:.3f}", val_acc=f"{val_acc:.3f}")
             if stop_at_train_accuracy is not None:

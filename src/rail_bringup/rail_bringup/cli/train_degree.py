@@ -74,6 +74,9 @@ def _train_args(p: argparse.ArgumentParser) -> None:
                         "16 for fastener counts and CA void lengths)")
     p.add_argument("--select-on", default="val_loss", choices=("val_loss", "val_accuracy"),
                    help="what picks the best epoch on the validation split (default val_loss)")
+    p.add_argument("--offset-weight", type=float, default=0.0,
+                   help="stage 2 with --start-jitter: weight of an auxiliary target, where in each training "
+                        "crop the defect starts (a regression head used only in training; default 0: none)")
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--lr", type=float, default=2e-3, help="learning rate (stage 3: --lr / 4)")
     p.add_argument("--dropout", type=float, default=0.2)
@@ -141,7 +144,8 @@ def _settings(args: argparse.Namespace, **extra: Any) -> Any:
                                num_threads=args.threads, batch_size=args.batch_size, lr=args.lr,
                                transfer_lr=args.lr / 4, dropout=args.dropout,
                                feature_activation=args.feature_activation, head_positions=args.head_positions,
-                               select_on=args.select_on, ensemble=args.ensemble, jobs=args.jobs,
+                               select_on=args.select_on, offset_weight=args.offset_weight,
+                               ensemble=args.ensemble, jobs=args.jobs,
                                transfer_epochs=args.transfer_epochs, **extra)
 
 
