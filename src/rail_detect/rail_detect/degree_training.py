@@ -288,8 +288,9 @@ def fit_degree_model(
         start shift (its offset from the centred crop, as a fraction of the largest shift, in
         [-1, 1]), predicted by a linear head on the adaptation features (``model.features``;
         needs ``model.head.fc3`` / ``model.head.drop``). The head is used only in training (and
-        kept in ``last.pt`` for ``resume``): the returned model is the classifier alone. ``history["val_offset_mae"]`` gives the head's
-        mean absolute error on the validation crops, in samples.
+        kept in ``last.pt`` for ``resume``): the returned model is the classifier alone.
+        ``history["val_offset_mae"]`` gives the head's mean absolute error on the validation
+        crops, in samples.
     resume : bool, default False
         Go on from ``checkpoint_dir/last.pt`` when it is there: weights, optimizer, learning-rate
         schedule, random streams, best epoch and patience count, so that a run cut off (or
@@ -342,6 +343,9 @@ def fit_degree_model(
         params = list(model.parameters())
         offset_head = None
         if offset_weight > 0:
+            if not hasattr(getattr(model, "head", None), "fc3"):
+                raise ValueError(f"offset_weight needs a network with a ClassifierHead (model.head.fc3); "
+                                 f"a {type(model).__name__} has none")
             offset_head = nn.Linear(model.head.fc3.in_features, 1).to(dev)
             params += list(offset_head.parameters())
         opt = torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay)
