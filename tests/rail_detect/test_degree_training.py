@@ -286,6 +286,8 @@ def test_the_start_shift_head_learns_where_the_crop_starts_and_leaves_the_classi
         fit_degree_model(X[..., :L], y, offset_weight=1.0, **dict(kw, crop_length=None))
     with pytest.raises(ValueError, match="offset_weight"):
         fit_degree_model(X, y, offset_weight=-1.0, **kw)
+    with pytest.raises(ValueError, match="ClassifierHead"):
+        fit_degree_model(X, y, offset_weight=1.0, model=torch.nn.Linear(1, 1), **kw)
 
 
 def test_a_run_with_the_start_shift_target_resumes_as_the_uninterrupted_run(tmp_path):
