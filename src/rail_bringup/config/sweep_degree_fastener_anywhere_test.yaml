@@ -1,8 +1,9 @@
 # An evaluation sweep for the fastener models with each group's start drawn uniformly over one slab
 # pitch (6.0-12.5 m of a 50 m run), as sweep_degree_ca_anywhere_test.yaml does for CA voids, instead
 # of every group starting at 6 m (one place against the slab joints, as in all training sweeps).
-# 360 runs: both vehicles, the held-out speeds 275 and 325 km/h, two new irregularity seeds per speed
-# (sweep seed 2042), counts 1-15 on both rails, on the left and on the right rail. No training reads it:
+# 360 defective runs (+ 8 healthy ones, one per track): both vehicles, the held-out speeds 275 and
+# 325 km/h, two new irregularity seeds per speed (sweep seed 2042), counts 1-15 on both rails, on the
+# left and on the right rail. No training reads it:
 #   railmon dataset generate --config src/rail_bringup/config/sweep_degree_fastener_anywhere_test.yaml \
 #       --out data/degree_fastener_anywhere_test --workers 2 --shard-size 20
 #   railmon evaluate --report reports --degree-out DIR --degree-data data/degree_fastener_anywhere_test \
