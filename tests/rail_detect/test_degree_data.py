@@ -364,3 +364,25 @@ def test_side_channels_need_runs_with_the_axle_boxes(tiny_dataset):
     with pytest.raises(ValueError, match="side_channels needs the axle-box channels"):
         build_degree_data(tiny_dataset, "ca_void", span, progress=False)
     assert "side_channels" not in SPAN.to_dict() and span.to_dict()["side_channels"] is True
+
+
+def test_place_targets_name_where_each_void_starts_against_the_slabs_and_fasteners(tiny_dataset,
+                                                                                   second_tiny_dataset):
+    import os
+
+    from rail_detect.degree_data import concat_degree_data, defect_place_targets
+    from rail_sim.dataset.sweep import RUN_START_M
+
+    parts = [build_degree_data(d, "ca_void", SPAN, progress=False) for d in (tiny_dataset, second_tiny_dataset)]
+    d = concat_degree_data(parts)
+    t = defect_place_targets(d)
+    assert t.shape == (3, 4) and t.dtype == np.float32
+    # the sweep puts every void 4 m into the run: 34 m of track coordinate, slab joints every 6.5 m
+    # (34 = 5 x 6.5 + 1.5) and fasteners at (f + 1/2) 0.65 m (34 = 52 x 0.65 + 0.2)
+    assert RUN_START_M + 4 == 34.0
+    slab, fastener = 2 * np.pi * 1.5 / 6.5, 2 * np.pi * 0.2 / 0.65
+    np.testing.assert_allclose(t, np.tile([np.cos(slab), np.sin(slab), np.cos(fastener), np.sin(fastener)], (3, 1)),
+                               atol=1e-6)
+    assert d.dataset.split(os.pathsep) == [str(tiny_dataset), str(second_tiny_dataset)]
+    with pytest.raises(ValueError, match="dataset"):
+        defect_place_targets(replace(d, dataset=""))

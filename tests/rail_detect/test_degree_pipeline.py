@@ -292,3 +292,10 @@ def test_settings_check_the_start_shift_weight_and_record_it():
     assert DegreeTrainSettings(offset_weight=1.0).to_dict()["offset_weight"] == 1.0
     with pytest.raises(ValueError, match="offset_weight"):
         DegreeTrainSettings(offset_weight=-0.5)
+
+
+def test_settings_check_the_slab_place_weight_and_record_it():
+    assert DegreeTrainSettings(place_weight=1.0).to_dict()["place_weight"] == 1.0
+    assert DegreeTrainSettings().place_weight == 0.0
+    with pytest.raises(ValueError, match="place_weight"):
+        DegreeTrainSettings(place_weight=-1.0)

@@ -290,6 +290,45 @@ def test_the_start_shift_head_learns_where_the_crop_starts_and_leaves_the_classi
         fit_degree_model(X, y, offset_weight=1.0, model=torch.nn.Linear(1, 1), **kw)
 
 
+def test_the_place_head_learns_a_per_sample_target_and_leaves_the_classifier_alone(tmp_path):
+    """place_targets add a regression of a property of each sample that no crop changes; here where
+    the burst starts (uniform over 32 samples, as a fraction in [-1, 1]; a constant guess misses by
+    0.5 on average; the head halves that)."""
+    widths, L, margin = [12, 24, 36], 128, 16
+    X, y = _bursts(24, 0, widths, L, margin)
+    rng = np.random.default_rng(3)
+    X = np.zeros_like(X)
+    X[:, :, 1:] = 0.3 * rng.standard_normal(X[:, :, 1:].shape)
+    starts = rng.integers(margin + 8, margin + 40, len(y))
+    for k, (c, s) in enumerate(zip(y, starts)):
+        X[k, :, 3, s:s + widths[c]] += 1.0
+    targets = ((starts - (margin + 24)) / 16.0)[:, None]
+    kw = dict(num_classes=3, val_fraction=0.25, epochs=40, batch_size=8, lr=3e-3, patience=40,
+              model_kwargs=dict(TINY, head_positions=8), seed=0, progress=False, num_threads=1)
+    model, hist = fit_degree_model(X, y, place_targets=targets, place_weight=1.0, **kw)
+    assert len(hist["val_place_mae"]) == len(hist["epoch"])
+    assert hist["val_place_mae"][0] > 0.4 and min(hist["val_place_mae"]) < 0.25  # measured 0.50 -> 0.20
+    assert set(model.state_dict()) == set(fit_degree_model(X, y, **dict(kw, epochs=1))[0].state_dict())
+    with pytest.raises(ValueError, match="place_weight"):
+        fit_degree_model(X, y, place_targets=targets, **kw)
+    with pytest.raises(ValueError, match="place_weight"):
+        fit_degree_model(X, y, place_weight=1.0, **kw)
+    with pytest.raises(ValueError, match="place_targets"):
+        fit_degree_model(X, y, place_targets=targets[:-1], place_weight=1.0, **kw)
+    with pytest.raises(ValueError, match="ClassifierHead"):
+        fit_degree_model(X, y, place_targets=targets, place_weight=1.0, model=torch.nn.Linear(1, 1), **kw)
+    # resumed from a cut run, it ends as the whole run; a checkpoint without the target refuses it
+    kw_r = dict(kw, epochs=4, place_targets=targets, place_weight=1.0)
+    whole, h_whole = fit_degree_model(X, y, checkpoint_dir=tmp_path / "whole", **kw_r)
+    fit_degree_model(X, y, checkpoint_dir=tmp_path / "cut", **dict(kw_r, epochs=2))
+    resumed, h_res = fit_degree_model(X, y, checkpoint_dir=tmp_path / "cut", resume=True, **kw_r)
+    np.testing.assert_array_equal(h_res["val_place_mae"], h_whole["val_place_mae"])
+    for (k, a), (_, b) in zip(whole.state_dict().items(), resumed.state_dict().items()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=k)
+    with pytest.raises(ValueError, match="place_weight"):
+        fit_degree_model(X, y, checkpoint_dir=tmp_path / "cut", resume=True, **dict(kw, epochs=6))
+
+
 def test_a_run_with_the_start_shift_target_resumes_as_the_uninterrupted_run(tmp_path):
     X, y = _spans(6, seed=4, freqs=[0.08, 0.1])
     kw = dict(num_classes=2, val_fraction=0.25, batch_size=4, lr=3e-3, patience=50, seed=5, progress=False,

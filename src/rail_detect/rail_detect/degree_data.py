@@ -75,6 +75,7 @@ __all__ = [
     "gain_scale",
     "GAIN_DEPTH_UNIT_M",
     "run_degree_input",
+    "defect_place_targets",
     "build_degree_data",
     "concat_degree_data",
     "dataset_dirs",
@@ -611,6 +612,38 @@ def wheel_flat_runs(dataset_dir: str | Path | Sequence[str | Path], run_ids: Ite
     where there is one (``DegreeEstimator``, "A flat wheel on the running vehicle").
     """
     return sum(1 for _, spec in runs_of(dataset_dir, run_ids) if getattr(spec, "wheel_flat", None))
+
+
+def defect_place_targets(data: DegreeData) -> np.ndarray:
+    """Where each sample's defect starts against the slab track, as regression targets.
+
+    The start is the run's ``defect.start_m`` (track coordinate, m; read from the datasets
+    ``data.dataset`` names). Its phase in the slab pitch (slab joints at multiples of
+    :attr:`rail_sim.track.SlabParameters.pitch_m`, 6.5 m, from mileage 0) and in the fastener
+    spacing (fasteners at ``(f + 1/2) a``, a = 0.65 m) are each encoded as ``(cos 2 pi p, sin 2 pi p)``,
+    so a defect at the end of one slab and one at the start of the next are neighbours.
+
+    Returns
+    -------
+    ndarray, shape (N, 4), float32
+        ``cos, sin`` of the slab phase, then of the fastener phase, in ``[-1, 1]``.
+    """
+    from rail_sim.track import FastenerParameters, SlabParameters
+
+    if not data.dataset:
+        raise ValueError("defect_place_targets needs the data's dataset directories (DegreeData.dataset is empty)")
+    starts = np.empty(len(data))
+    for i, (_, spec) in enumerate(runs_of(data.dataset, data.run_id)):
+        start = (spec.defect or {}).get("start_m")
+        if start is None:
+            raise ValueError(f"run {spec.run_id} has no defect.start_m (label {spec.label!r}): "
+                             "place targets need defective runs")
+        starts[i] = float(start)
+    out = np.empty((len(data), 4), dtype=np.float32)
+    for j, period in enumerate((SlabParameters().pitch_m, FastenerParameters().spacing_m)):
+        angle = 2 * np.pi * np.mod(starts, period) / period
+        out[:, 2 * j], out[:, 2 * j + 1] = np.cos(angle), np.sin(angle)
+    return out
 
 
 def concat_degree_data(parts: Sequence[DegreeData]) -> DegreeData:

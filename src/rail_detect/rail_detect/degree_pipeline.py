@@ -38,7 +38,7 @@ from torch import nn
 from .degree_classes import degree_classes
 from .degree_input import N_DEGREE_CHANNELS
 from .degree_data import (LABEL_OF_DEFECT, DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs,
-                          held_out_split, runs_of, wheel_flat_runs)
+                          defect_place_targets, held_out_split, runs_of, wheel_flat_runs)
 from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels
 from .ensemble import SeedEnsemble, ensemble_members
 from .model_store import ModelMetadata, degree_model_metadata
@@ -95,6 +95,10 @@ class DegreeTrainSettings:
         Stage 2 on inputs with start-jitter margins: weight of the auxiliary start-shift
         regression (:func:`~rail_detect.degree_training.fit_degree_model`); the model is the
         classifier alone either way. 0: cross-entropy only.
+    place_weight : float, default 0.0
+        Stage 2: weight of the auxiliary regression of where each defect starts against the slab
+        joints and fasteners (:func:`~rail_detect.degree_data.defect_place_targets`, read from the
+        training runs); the model is the classifier alone either way. 0: none.
     transfer_epochs, transfer_lr : stage-3 schedule
     k_scale : tuple of 3 floats
         Multipliers applied to a method's (k1, k2, k3) (MFMM weights = k_scale).
@@ -128,6 +132,7 @@ class DegreeTrainSettings:
     patience: int = 12
     select_on: str = "val_loss"
     offset_weight: float = 0.0
+    place_weight: float = 0.0
     val_fraction: float = 0.2
     transfer_epochs: int = 15
     transfer_lr: float = 5e-4
@@ -145,6 +150,8 @@ class DegreeTrainSettings:
             raise ValueError(f"jobs must be an integer >= 1 (processes for ensemble members); got {self.jobs!r}")
         if not self.offset_weight >= 0:
             raise ValueError(f"offset_weight must be >= 0 (0: no start-shift target); got {self.offset_weight!r}")
+        if not self.place_weight >= 0:
+            raise ValueError(f"place_weight must be >= 0 (0: no slab-place target); got {self.place_weight!r}")
 
     def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of the network constructors."""
@@ -251,7 +258,9 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         crop_length=train.X.shape[-1] - 2 * train.margin, crop_rms_normalise=train.config.reference_rms_normalise,
         val_fraction=st.val_fraction, epochs=st.epochs, batch_size=st.batch_size, lr=st.lr,
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
-        offset_weight=st.offset_weight, checkpoint_dir=checkpoint_dir, resume=resume,
+        offset_weight=st.offset_weight, place_weight=st.place_weight,
+        place_targets=defect_place_targets(train) if st.place_weight > 0 else None,
+        checkpoint_dir=checkpoint_dir, resume=resume,
         progress=progress, device=device, num_threads=st.num_threads)
 
 

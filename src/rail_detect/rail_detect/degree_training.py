@@ -234,6 +234,8 @@ def fit_degree_model(
     crop_length: int | None = None,
     crop_rms_normalise: bool = False,
     offset_weight: float = 0.0,
+    place_targets: Any | None = None,
+    place_weight: float = 0.0,
     resume: bool = False,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 degree network.
@@ -291,6 +293,14 @@ def fit_degree_model(
         kept in ``last.pt`` for ``resume``): the returned model is the classifier alone.
         ``history["val_offset_mae"]`` gives the head's mean absolute error on the validation
         crops, in samples.
+    place_targets : array_like, shape (N, k), optional
+        Per-sample regression targets that do not change with the crop, e.g. where the defect lies
+        against the slab joints and fasteners (:func:`~rail_detect.degree_data.defect_place_targets`).
+    place_weight : float, default 0.0
+        With ``place_targets``: add ``place_weight`` x smooth-L1 (beta 0.1) of them, predicted by a
+        linear head on the adaptation features (needs ``model.head.fc3``). Like the start-shift head
+        it is used only in training; ``history["val_place_mae"]`` gives its mean absolute error on
+        the validation samples.
     resume : bool, default False
         Go on from ``checkpoint_dir/last.pt`` when it is there: weights, optimizer, learning-rate
         schedule, random streams, best epoch and patience count, so that a run cut off (or
@@ -324,6 +334,14 @@ def fit_degree_model(
     if offset_weight < 0 or (offset_weight > 0 and crop == full):
         raise ValueError(f"offset_weight must be >= 0, and > 0 only with crop_length < {full} "
                          f"(a start shift to learn); got {offset_weight!r} with crop_length {crop_length!r}")
+    place = None
+    if place_weight < 0 or (place_weight > 0) != (place_targets is not None):
+        raise ValueError(f"place_weight must be >= 0, and > 0 exactly when place_targets are given; got "
+                         f"{place_weight!r} with place_targets {'given' if place_targets is not None else 'None'}")
+    if place_targets is not None:
+        place = torch.as_tensor(np.asarray(place_targets, dtype=np.float32))
+        if place.ndim != 2 or place.shape[0] != n or not bool(torch.isfinite(place).all()):
+            raise ValueError(f"place_targets must be finite, of shape ({n}, k); got {tuple(place.shape)}")
     dev = resolve_device(device)
     train_idx, val_idx = stratified_split(ya, val_fraction, seed)
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
@@ -348,11 +366,20 @@ def fit_degree_model(
                                  f"a {type(model).__name__} has none")
             offset_head = nn.Linear(model.head.fc3.in_features, 1).to(dev)
             params += list(offset_head.parameters())
+        place_head = None
+        if place is not None:
+            if not hasattr(getattr(model, "head", None), "fc3"):
+                raise ValueError(f"place_weight needs a network with a ClassifierHead (model.head.fc3); "
+                                 f"a {type(model).__name__} has none")
+            place_head = nn.Linear(model.head.fc3.in_features, place.shape[1]).to(dev)
+            params += list(place_head.parameters())
         opt = torch.optim.AdamW(params, lr=lr, weight_decay=weight_decay)
         sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(2, patience // 2))
         rng = np.random.default_rng(seed + 1)
         Xtr, ytr = Xt[train_idx], yt[train_idx]
         Xva, yva = Xt[val_idx], yt[val_idx]
+        if place is not None:
+            Ptr, Pva = place[train_idx], place[val_idx]
         if spare:
             val_offsets = np.random.default_rng(seed + 2).integers(0, spare + 1, len(val_idx))
             Xva = crop_inputs(Xva, val_offsets, crop, crop_rms_normalise)
@@ -367,6 +394,9 @@ def fit_degree_model(
             if (offset_head is None) != (r.get("offset_head") is None):
                 raise ValueError(f"{ckpt / 'last.pt'} was written with offset_weight "
                                  f"{'> 0' if r.get('offset_head') is not None else '0'}; resume it the same way")
+            if (place_head is None) != (r.get("place_head") is None):
+                raise ValueError(f"{ckpt / 'last.pt'} was written with place_weight "
+                                 f"{'> 0' if r.get('place_head') is not None else '0'}; resume it the same way")
             model.load_state_dict(saved["state_dict"])
             opt.load_state_dict(saved["optimizer"])
             sched.load_state_dict(r["scheduler"])
@@ -376,6 +406,8 @@ def fit_degree_model(
             best_state, stopped_early = r["best_state"], bool(r["stopped_early"])
             if offset_head is not None:
                 offset_head.load_state_dict(r["offset_head"])
+            if place_head is not None:
+                place_head.load_state_dict(r["place_head"])
             hist = {k: list(v) for k, v in saved["history"].items()}
             hist["epoch"] = [int(e) for e in hist["epoch"]]
             first_epoch = int(saved["epoch"]) + 1
@@ -395,14 +427,17 @@ def fit_degree_model(
                     offsets = rng.integers(0, spare + 1, len(bi))
                     xb = crop_inputs(xb, offsets, crop, crop_rms_normalise)
                 xb = xb.to(dev)
-                if offset_head is None:
+                if offset_head is None and place_head is None:
                     logits = model(xb)
                     loss = F.cross_entropy(logits, yb)
                 else:
                     feats, logits = _features_and_logits(model, xb)
-                    shift = torch.as_tensor(_offset_target(offsets, spare), dtype=feats.dtype, device=dev)
-                    loss = F.cross_entropy(logits, yb) + offset_weight * F.smooth_l1_loss(
-                        offset_head(feats).squeeze(1), shift, beta=0.1)
+                    loss = F.cross_entropy(logits, yb)
+                    if offset_head is not None:
+                        shift = torch.as_tensor(_offset_target(offsets, spare), dtype=feats.dtype, device=dev)
+                        loss = loss + offset_weight * F.smooth_l1_loss(offset_head(feats).squeeze(1), shift, beta=0.1)
+                    if place_head is not None:
+                        loss = loss + place_weight * F.smooth_l1_loss(place_head(feats), Ptr[bi].to(dev), beta=0.1)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -416,6 +451,9 @@ def fit_degree_model(
                 if offset_head is not None:
                     hist.setdefault("val_offset_mae", []).append(
                         _offset_mae(model, offset_head, Xva, val_offsets, spare, dev, 2 * batch_size))
+                if place_head is not None:
+                    hist.setdefault("val_place_mae", []).append(
+                        _place_mae(model, place_head, Xva, Pva, dev, 2 * batch_size))
             else:
                 val_loss, val_acc = float("nan"), float("nan")
                 monitored = train_loss
@@ -444,7 +482,8 @@ def fit_degree_model(
                     "best_epoch": best_epoch, "bad": bad, "stopped_early": stopped_early,
                     "best_state": best_state, "n_samples": n, "n_train": len(train_idx),
                     "n_val": len(val_idx),
-                    "offset_head": None if offset_head is None else offset_head.state_dict()})
+                    "offset_head": None if offset_head is None else offset_head.state_dict(),
+                    "place_head": None if place_head is None else place_head.state_dict()})
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(loss=f"{train_loss:.3f}", acc=f"{train_acc:.3f}", val_acc=f"{val_acc:.3f}")
             if stop_at_train_accuracy is not None:
@@ -483,6 +522,18 @@ def _offset_mae(model: nn.Module, head: nn.Module, X: Tensor, offsets: np.ndarra
                       for i in range(0, X.shape[0], batch_size)]).double().numpy()
     head.train()
     return float(np.mean(np.abs(pred - _offset_target(offsets, spare))) * max(spare // 2, 1))
+
+
+@torch.no_grad()
+def _place_mae(model: nn.Module, head: nn.Module, X: Tensor, targets: Tensor, device: torch.device,
+               batch_size: int) -> float:
+    """Mean absolute error of the place head on samples ``X`` against ``targets`` (N, k)."""
+    model.eval()
+    head.eval()
+    pred = torch.cat([head(_features_and_logits(model, X[i:i + batch_size].to(device))[0]).cpu()
+                      for i in range(0, X.shape[0], batch_size)])
+    head.train()
+    return float((pred - targets).abs().mean())
 
 
 @torch.no_grad()
