@@ -516,11 +516,7 @@ def _offset_target(offsets: np.ndarray, spare: int) -> np.ndarray:
 def _offset_mae(model: nn.Module, head: nn.Module, X: Tensor, offsets: np.ndarray, spare: int,
                 device: torch.device, batch_size: int) -> float:
     """Mean absolute error of the start-shift head on crops ``X`` cut at ``offsets``, in samples."""
-    model.eval()
-    head.eval()
-    pred = torch.cat([head(_features_and_logits(model, X[i:i + batch_size].to(device))[0]).squeeze(1).cpu()
-                      for i in range(0, X.shape[0], batch_size)]).double().numpy()
-    head.train()
+    pred = _head_predictions(model, head, X, device, batch_size).squeeze(1).double().numpy()
     return float(np.mean(np.abs(pred - _offset_target(offsets, spare))) * max(spare // 2, 1))
 
 
@@ -528,12 +524,20 @@ def _offset_mae(model: nn.Module, head: nn.Module, X: Tensor, offsets: np.ndarra
 def _place_mae(model: nn.Module, head: nn.Module, X: Tensor, targets: Tensor, device: torch.device,
                batch_size: int) -> float:
     """Mean absolute error of the place head on samples ``X`` against ``targets`` (N, k)."""
+    return float((_head_predictions(model, head, X, device, batch_size) - targets).abs().mean())
+
+
+@torch.no_grad()
+def _head_predictions(model: nn.Module, head: nn.Module, X: Tensor, device: torch.device,
+                      batch_size: int) -> Tensor:
+    """An auxiliary head's outputs (N, k) on the adaptation features of ``X``, in eval mode (on the
+    CPU); the head goes back to training mode after."""
     model.eval()
     head.eval()
     pred = torch.cat([head(_features_and_logits(model, X[i:i + batch_size].to(device))[0]).cpu()
                       for i in range(0, X.shape[0], batch_size)])
     head.train()
-    return float((pred - targets).abs().mean())
+    return pred
 
 
 @torch.no_grad()
