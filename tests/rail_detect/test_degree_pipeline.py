@@ -85,6 +85,13 @@ def test_a_model_trained_on_inputs_with_margins_is_saved_for_the_span_proper(tmp
     tgt.X, tgt.config, tgt.margin = src.X.copy(), cfg, m
     adapted, _ = transfer_degree(model, src, tgt, "mfmm", replace(st, transfer_epochs=1))
     assert evaluate_degree(adapted, tgt)["n"] == 8
+    # adapted on crops cut afresh at every step: the same span proper
+    redrawn, hist = transfer_degree(model, src, tgt, "mfmm", replace(st, transfer_epochs=1, transfer_redraw=True))
+    assert hist["crop_length"] == 64 and evaluate_degree(redrawn, tgt)["n"] == 8
+    assert not torch.equal(redrawn.head.fc3.weight, adapted.head.fc3.weight)
+    narrow = replace(tgt, X=tgt.X[..., 2:-2], margin=m - 2)
+    with pytest.raises(ValueError, match="margins"):
+        transfer_degree(model, src, narrow, "mfmm", replace(st, transfer_epochs=1, transfer_redraw=True))
 
 
 def test_report_puts_our_tables_beside_the_papers_and_draws_confusion_matrices(tmp_path):
@@ -292,6 +299,11 @@ def test_settings_check_the_start_shift_weight_and_record_it():
     assert DegreeTrainSettings(offset_weight=1.0).to_dict()["offset_weight"] == 1.0
     with pytest.raises(ValueError, match="offset_weight"):
         DegreeTrainSettings(offset_weight=-0.5)
+
+
+def test_settings_record_whether_stage3_redraws_its_crops():
+    assert DegreeTrainSettings().transfer_redraw is False
+    assert DegreeTrainSettings(transfer_redraw=True).to_dict()["transfer_redraw"] is True
 
 
 def test_settings_check_the_slab_place_weight_and_record_it():

@@ -341,3 +341,52 @@ def test_a_run_with_the_start_shift_target_resumes_as_the_uninterrupted_run(tmp_
         torch.testing.assert_close(a, b, rtol=0, atol=0, msg=k)
     with pytest.raises(ValueError, match="offset_weight"):  # a checkpoint written without the target
         fit_degree_model(X, y, epochs=6, checkpoint_dir=tmp_path / 'cut', resume=True, **dict(kw, offset_weight=0.0))
+
+
+def _marked(n, L, sign, seed):
+    """Spans whose wheelset-0 wavelength channel reads ``sign * (10000 (i + 1) + t)`` at sample t of span i."""
+    X = np.random.default_rng(seed).standard_normal((n, 4, 5, L)).astype(np.float32)
+    X[:, 0, 0] = sign * (10000.0 * (np.arange(n)[:, None] + 1) + np.arange(L)[None, :])
+    return X
+
+
+def test_transfer_on_inputs_with_margins_cuts_every_run_afresh_at_every_step():
+    from rail_detect.resnet1d import MultiWheelsetResNet1d
+
+    L, crop = 96, 64
+    Xs, Xt = _marked(12, L, 1.0, seed=1), _marked(10, L, -1.0, seed=2)
+    ys = np.arange(12) % 3
+    model = MultiWheelsetResNet1d(3, n_wheelsets=4, in_channels=5, **TINY)
+    model.set_input_scale(torch.ones(5))  # the stem then sees the crop itself
+    seen = []
+    model.stems[0].register_forward_pre_hook(lambda mod, args: seen.append(args[0][:, 0].detach().clone()))
+    fit_transfer(model, Xs, ys, Xt, epochs=3, batch_size=4, lr=1e-3, seed=0, progress=False, num_threads=1,
+                 crop_length=crop, target_batchnorm=True)
+    starts: dict[tuple[int, int], set[int]] = {}
+    for batch in seen:
+        assert batch.shape[-1] == crop
+        for row in batch.numpy().astype(np.int64):
+            code = np.abs(row)
+            assert np.all(np.diff(code) == 1)  # a contiguous cut of one run
+            i, k = int(code[0] // 10000) - 1, int(code[0] % 10000)
+            assert 0 <= k <= L - crop
+            starts.setdefault((int(np.sign(row[0])), i), set()).add(k)
+    # every source run was read in each of the 3 epochs; the target runs in training and by AdaBN
+    assert {i for s, i in starts if s > 0} == set(range(12)) and {i for s, i in starts if s < 0} == set(range(10))
+    assert sum(len(v) > 1 for (s, _), v in starts.items() if s > 0) >= 10  # cut at new starts, not once
+    assert sum(len(v) > 1 for (s, _), v in starts.items() if s < 0) >= 8
+
+
+def test_transfer_with_a_crop_of_the_whole_input_is_the_plain_transfer():
+    X, y = _spans(6, seed=3, freqs=[0.08, 0.1])
+    Xt, _ = _spans(6, seed=4, freqs=[0.08, 0.1], gain=1.3)
+    source, _ = fit_degree_model(X, y, val_fraction=0.0, epochs=2, batch_size=4, model_kwargs=TINY, seed=0,
+                                 progress=False, num_threads=1)
+    common = dict(epochs=2, batch_size=4, lr=1e-3, seed=5, progress=False, num_threads=1, target_batchnorm=True)
+    plain, _ = fit_transfer(source, X, y, Xt, **common)
+    whole, hist = fit_transfer(source, X, y, Xt, crop_length=X.shape[-1], **common)
+    assert hist["crop_length"] == X.shape[-1]
+    for (k, a), (_, b) in zip(plain.state_dict().items(), whole.state_dict().items()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=k)
+    with pytest.raises(ValueError, match="crop_length"):
+        fit_transfer(source, X, y, Xt, crop_length=X.shape[-1] + 1, **common)

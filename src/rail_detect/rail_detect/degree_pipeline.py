@@ -104,6 +104,10 @@ class DegreeTrainSettings:
         Multipliers applied to a method's (k1, k2, k3) (MFMM weights = k_scale).
     target_batchnorm : bool
         Stage 3: re-estimate BatchNorm statistics on the unlabelled target runs after training.
+    transfer_redraw : bool, default False
+        Stage 3 on inputs with start-jitter margins: cut every source and target run at a start
+        drawn afresh every step, as stage 2 trains (``fit_transfer(crop_length=...)``). False:
+        each run is cut once, at a start drawn before training.
     seed : int
     ensemble : int, default 1
         Members of a seed ensemble (:class:`~rail_detect.ensemble.SeedEnsemble`): stage 2 trains
@@ -138,6 +142,7 @@ class DegreeTrainSettings:
     transfer_lr: float = 5e-4
     k_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     target_batchnorm: bool = True
+    transfer_redraw: bool = False
     seed: int = 0
     ensemble: int = 1
     num_threads: int | None = 1
@@ -409,14 +414,24 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
     k1, k2, k3 = (a * b for a, b in zip(k, st.k_scale))
     nw = getattr(source_model, "n_wheelsets", source.X.shape[1])
     # inputs with margins: adapt on spans cut at drawn starts, as the node will feed the model
-    source, target_unlabelled = source.jittered(st.seed), target_unlabelled.jittered(st.seed + 1)
+    crop: dict[str, Any] = {}
+    if st.transfer_redraw and source.margin:
+        if target_unlabelled.margin != source.margin:
+            raise ValueError(f"target_unlabelled must have the source's margins ({source.margin} samples); "
+                             f"got {target_unlabelled.margin}")
+        xs, xt = source.X[:, :nw], target_unlabelled.X[:, :nw]
+        crop = dict(crop_length=xs.shape[-1] - 2 * source.margin,
+                    crop_rms_normalise=source.config.reference_rms_normalise)
+    else:
+        source, target_unlabelled = source.jittered(st.seed), target_unlabelled.jittered(st.seed + 1)
+        xs, xt = _inputs(source, nw), _inputs(target_unlabelled, nw)
     model, hist = fit_transfer(
-        source_model, _inputs(source, nw), source.y, _inputs(target_unlabelled, nw), k1=k1, k2=k2, k3=k3,
+        source_model, xs, source.y, xt, k1=k1, k2=k2, k3=k3,
         epochs=st.transfer_epochs, batch_size=st.batch_size, lr=st.transfer_lr, weight_decay=st.weight_decay,
         seed=st.seed, checkpoint_dir=checkpoint_dir, progress=progress, device=device,
         num_threads=st.num_threads, target_batchnorm=st.target_batchnorm,
         Xt_monitor=None if monitor is None else _inputs(monitor, nw),
-        yt_monitor=None if monitor is None else monitor.y)
+        yt_monitor=None if monitor is None else monitor.y, **crop)
     hist["method"] = method
     return model, hist
 

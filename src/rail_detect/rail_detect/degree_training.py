@@ -603,6 +603,8 @@ def fit_transfer(
     Xt_monitor: Any = None,
     yt_monitor: Any = None,
     target_batchnorm: bool = False,
+    crop_length: int | None = None,
+    crop_rms_normalise: bool = False,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Stage 3: adapt a trained degree network to an unlabelled target domain with MFMM.
 
@@ -630,6 +632,14 @@ def fit_transfer(
     target_batchnorm : bool, default False
         After training, re-estimate the BatchNorm statistics on ``Xt_unlabelled``
         (:func:`adapt_batchnorm`); the returned model is then specific to the target vehicle.
+    crop_length : int, optional
+        ``Xs`` and ``Xt_unlabelled`` are inputs with start-jitter margins: every step cuts each
+        source and target sample of its batch at a start drawn afresh, uniformly over
+        ``L - crop_length + 1`` offsets (as :func:`fit_degree_model` trains), and the BatchNorm
+        statistics are re-estimated on target crops cut once at drawn starts. ``Xt_monitor``
+        must then be cut already. Default: the whole inputs, as given.
+    crop_rms_normalise : bool, default False
+        Normalise each crop by its own reference RMS (``crop_inputs(rms_normalise=True)``).
 
     Returns
     -------
@@ -650,6 +660,11 @@ def fit_transfer(
     yst = _as_labels(ys, xs.shape[0], None, "ys")
     if epochs < 1 or batch_size < 2:
         raise ValueError("epochs must be >= 1 and batch_size >= 2")
+    full = xs.shape[-1]
+    crop = full if crop_length is None else int(crop_length)
+    if not 1 <= crop <= full:
+        raise ValueError(f"crop_length must be in 1..{full} (the input length); got {crop_length!r}")
+    spare = full - crop
     monitor = Xt_monitor is not None
     if monitor:
         xm = _as_inputs(Xt_monitor, "Xt_monitor")
@@ -686,7 +701,11 @@ def fit_transfer(
                     tperm, tpos = rng.permutation(nt), 0
                 bt = tperm[tpos:tpos + min(len(bi), nt)]
                 tpos += len(bt)
-                xb = torch.cat([xs[torch.as_tensor(bi)], xt[torch.as_tensor(bt)]]).to(dev)
+                xsb, xtb = xs[torch.as_tensor(bi)], xt[torch.as_tensor(bt)]
+                if spare:
+                    xsb = crop_inputs(xsb, rng.integers(0, spare + 1, len(bi)), crop, crop_rms_normalise)
+                    xtb = crop_inputs(xtb, rng.integers(0, spare + 1, len(bt)), crop, crop_rms_normalise)
+                xb = torch.cat([xsb, xtb]).to(dev)
                 feats, logits = _features_and_logits(model, xb)
                 loss, parts = mfmm_loss(logits[:len(bi)], yst[torch.as_tensor(bi)].to(dev),
                                         feats[:len(bi)], feats[len(bi):], k1, k2, k3,
@@ -709,9 +728,12 @@ def fit_transfer(
                 bar.set_postfix(total=f"{hist['total'][-1]:.3f}", ce=f"{hist['ce'][-1]:.3f}")
     model = model.cpu().eval()
     if target_batchnorm:
+        if spare:
+            xt = crop_inputs(xt, np.random.default_rng(seed + 2).integers(0, spare + 1, nt), crop, crop_rms_normalise)
         model = adapt_batchnorm(model, xt, 2 * batch_size, dev)
     history: dict[str, Any] = dict(hist)
-    history.update(device=str(dev), k1=k1, k2=k2, k3=k3, target_batchnorm=bool(target_batchnorm))
+    history.update(device=str(dev), k1=k1, k2=k2, k3=k3, target_batchnorm=bool(target_batchnorm),
+                   crop_length=crop)
     return model, history
 
 

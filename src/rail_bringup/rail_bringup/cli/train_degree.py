@@ -135,6 +135,9 @@ def add_stage3_parser(verbs: Any) -> None:
                    help="multipliers of the MMD, CORAL, MOM weights (default 1 1 1)")
     p.add_argument("--no-target-batchnorm", action="store_true",
                    help="keep the source BatchNorm statistics (default: re-estimate them on the target runs)")
+    p.add_argument("--transfer-redraw", action="store_true",
+                   help="models trained for an uncertain start: cut every run at a start drawn afresh every "
+                        "step, as stage 2 trains (default: each run cut once, before training)")
     p.add_argument("--checkpoint-dir", default=None, help="default: OUT.ckpt/")
     _train_args(p)
     p.set_defaults(func=cmd_stage3)
@@ -282,7 +285,8 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
     except (ValueError, FileNotFoundError, ModelFileError, KeyError) as exc:
         return f"railmon train stage3: {exc}"
     try:
-        st = _settings(args, k_scale=tuple(args.k), target_batchnorm=not args.no_target_batchnorm)
+        st = _settings(args, k_scale=tuple(args.k), target_batchnorm=not args.no_target_batchnorm,
+                       transfer_redraw=args.transfer_redraw)
     except ValueError as exc:
         return f"railmon train stage3: {exc}"
     out = Path(args.out)
