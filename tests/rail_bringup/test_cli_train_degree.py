@@ -160,6 +160,12 @@ def test_train_stage2_for_an_uncertain_span_start_and_read_it_with_misplaced_sta
     res = json.loads((tmp_path / "jit" / "degree_models.json").read_text())
     assert res["start_jitter_m"] == 0.5 and res["models"][m2.name]["n"] == 2
     assert "+-0.5 m of the exact one" in (tmp_path / "jit" / "degree_models.md").read_text()
+    m3 = tmp_path / "stage3_ca_void_CRH3_to_CRH2.pt"  # adapted on crops cut afresh at every step
+    rc = railmon.main(["train", "stage3", "--source-model", str(m2), "--target-data", str(pair_dataset),
+                       "--out", str(m3), "--transfer-redraw", *COMMON])
+    assert rc == 0, rc
+    _, meta3 = load_torch_model(m3, expected_input_shape=[4, 5, 256])
+    assert meta3.extra["settings"]["transfer_redraw"] is True
     msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--out",
                         str(tmp_path / "bad.pt"), "--start-jitter", "5", *SPAN, *COMMON])
     assert isinstance(msg, str) and "start_jitter_m must be in [0, span_length_m / 2]" in msg
