@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -166,6 +167,30 @@ def test_train_stage2_for_an_uncertain_span_start_and_read_it_with_misplaced_sta
     assert rc == 0, rc
     _, meta3 = load_torch_model(m3, expected_input_shape=[4, 5, 256])
     assert meta3.extra["settings"]["transfer_redraw"] is True
+    # self-training on the target runs the adapted model labels confidently
+    m4 = tmp_path / "stage3_ca_void_CRH3_to_CRH2_pseudo.pt"
+    rc = railmon.main(["train", "stage3", "--source-model", str(m2), "--target-data", str(pair_dataset),
+                       "--out", str(m4), "--pseudo-threshold", "0.01", "--pseudo-weight", "0.5",
+                       "--pseudo-labels-from", str(m3), *COMMON])
+    assert rc == 0, rc
+    _, meta4 = load_torch_model(m4, expected_input_shape=[4, 5, 256])
+    assert meta4.extra["settings"]["pseudo_threshold"] == 0.01 and meta4.extra["settings"]["pseudo_weight"] == 0.5
+    assert meta4.extra["pseudo_labels_from"].startswith(f"{m3} (stage3_degree/ca_void, CRH2, manifest ")
+    shipped = Path(__file__).parents[2] / "src" / "rail_detect" / "models"
+    for teacher, says in ((shipped / "stage2_corrugation_CRH3.pt", "allowed: ['stage2_degree/ca_void'"),
+                          (shipped / "stage3_ca_void_CRH2_to_CRH3.pt", "not the target vehicle 'CRH2'"),
+                          (shipped / "stage2_ca_void_CRH3.pt", "span settings differ")):
+        msg = railmon.main(["train", "stage3", "--source-model", str(m2), "--target-data", str(pair_dataset),
+                            "--out", str(tmp_path / "no.pt"), "--pseudo-threshold", "0.9",
+                            "--pseudo-labels-from", str(teacher), *COMMON])
+        assert isinstance(msg, str) and msg.startswith("railmon train stage3: --pseudo-labels-from") and says in msg
+    msg = railmon.main(["train", "stage3", "--source-model", str(m2), "--target-data", str(pair_dataset),
+                        "--out", str(tmp_path / "no.pt"), "--pseudo-labels-from", str(m3), *COMMON])
+    assert isinstance(msg, str) and "needs --pseudo-threshold" in msg
+    msg = railmon.main(["train", "stage3", "--source-model", str(m2), "--target-data", str(pair_dataset),
+                        "--out", str(tmp_path / "no.pt"), "--pseudo-threshold", "2", *COMMON])
+    assert isinstance(msg, str) and "pseudo_threshold must be in (0, 1]" in msg
+    assert not (tmp_path / "no.pt").exists()
     msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--out",
                         str(tmp_path / "bad.pt"), "--start-jitter", "5", *SPAN, *COMMON])
     assert isinstance(msg, str) and "start_jitter_m must be in [0, span_length_m / 2]" in msg

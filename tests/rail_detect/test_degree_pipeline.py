@@ -94,6 +94,47 @@ def test_a_model_trained_on_inputs_with_margins_is_saved_for_the_span_proper(tmp
         transfer_degree(model, src, narrow, "mfmm", replace(st, transfer_epochs=1, transfer_redraw=True))
 
 
+def test_stage3_self_training_labels_the_target_runs_once_by_the_teacher_at_their_exact_starts():
+    from rail_detect.degree_training import pseudo_labels
+    from rail_detect.ensemble import SeedEnsemble
+
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8), head_positions=2, epochs=2, batch_size=4, transfer_epochs=1)
+    cfg = DegreeSpanConfig(samples=64, span_length_m=12.0, span_before_m=3.0, start_jitter_m=1.5)
+    m = cfg.margin_samples
+    src, tgt = _fake_data(8, "CRH3"), _fake_data(10, "CRH2")
+    for d, seed in ((src, 1), (tgt, 2)):
+        d.X = np.random.default_rng(seed).normal(size=(len(d), 4, 5, 64 + 2 * m)).astype(np.float32)
+        d.config, d.margin = cfg, m
+    members = [train_degree(src, settings=replace(st, seed=i))[0] for i in range(2)]
+    source, teacher = SeedEnsemble.from_models(members).eval(), members[1]
+    centred = torch.as_tensor(tgt.centred().X)
+    with torch.no_grad():
+        top = torch.softmax(teacher.eval()(centred), 1).max(1).values.numpy()
+    threshold = float(np.sort(top)[4])  # 6 of the 10 target runs at or above it
+    expected, _ = pseudo_labels(teacher, centred, threshold)
+    assert (expected >= 0).sum() == 6
+    sts = replace(st, pseudo_threshold=threshold, pseudo_weight=0.5)
+    adapted, hist = transfer_degree(source, src, tgt, "mfmm", sts, teacher=teacher)
+    assert [h["pseudo_labelled"] for h in hist["members"]] == [6, 6]  # one labelling, shared by the members
+    assert hist["members"][0]["pseudo_weight"] == 0.5 and len(hist["members"][0]["pseudo_ce"]) == 1
+    given, _ = transfer_degree(source, src, tgt, "mfmm", sts, target_pseudo_labels=expected)
+    for a, b in zip(adapted.state_dict().values(), given.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    # without a teacher the source model labels the runs
+    _, own = transfer_degree(source, src, tgt, "mfmm", replace(sts, pseudo_threshold=1e-6))
+    assert own["members"][0]["pseudo_labelled"] == 10
+    assert "pseudo_ce" not in transfer_degree(source, src, tgt, "mfmm", st)[1]["members"][0]
+
+
+def test_settings_check_the_self_training_threshold_and_weight_and_record_them():
+    assert DegreeTrainSettings().pseudo_threshold is None
+    assert DegreeTrainSettings(pseudo_threshold=0.9).to_dict()["pseudo_threshold"] == 0.9
+    with pytest.raises(ValueError, match="pseudo_threshold"):
+        DegreeTrainSettings(pseudo_threshold=1.5)
+    with pytest.raises(ValueError, match="pseudo_weight"):
+        DegreeTrainSettings(pseudo_weight=0.0)
+
+
 def test_report_puts_our_tables_beside_the_papers_and_draws_confusion_matrices(tmp_path):
     cm = np.eye(20, dtype=int) * 2
     cm[3, 4] = 1

@@ -190,7 +190,9 @@ def _bursts(n_per_class, seed, widths, L, margin, nw=4):
 def test_training_on_jittered_crops_reads_the_length_wherever_the_span_starts():
     """An exactly aligned model can read a length from where the step ends; with the span start
     off by up to 16 samples only a model trained on jittered crops still reads the width
-    (measured: 100 % against 47 % on shifted spans; 97 % and 90 % on exact starts)."""
+    (measured: 100 % against 47 % on shifted spans; 97 % and 90 % on exact starts, on an AVX2 CPU;
+    on AVX-512 the float rounding of the kernels differs, and the aligned model reads 80 % of the
+    exact starts)."""
     widths, L, margin = [12, 24, 36], 128, 16
     X, y = _bursts(24, 0, widths, L, margin)
     Xte, yte = _bursts(10, 1, widths, L, margin)
@@ -206,7 +208,7 @@ def test_training_on_jittered_crops_reads_the_length_wherever_the_span_starts():
     assert acc_jit >= 0.9
     assert acc_jit > acc_aligned + 0.15
     assert evaluate_accuracy(jit, Xte[..., margin:margin + L], yte) >= 0.9  # and an exact start too
-    assert evaluate_accuracy(aligned, Xte[..., margin:margin + L], yte) >= 0.85  # which it learnt
+    assert evaluate_accuracy(aligned, Xte[..., margin:margin + L], yte) >= 0.75  # which it learnt (chance 1/3)
     with pytest.raises(ValueError, match="crop_length"):
         fit_degree_model(X, y, crop_length=L + 2 * margin + 1, **kw)
 
@@ -390,3 +392,56 @@ def test_transfer_with_a_crop_of_the_whole_input_is_the_plain_transfer():
         torch.testing.assert_close(a, b, rtol=0, atol=0, msg=k)
     with pytest.raises(ValueError, match="crop_length"):
         fit_transfer(source, X, y, Xt, crop_length=X.shape[-1] + 1, **common)
+
+
+def test_pseudo_labels_are_the_teachers_confident_classes_by_the_numpy_softmax():
+    from rail_detect.degree_training import pseudo_labels
+    from rail_detect.ensemble import SeedEnsemble
+    from rail_detect.resnet1d import MultiWheelsetResNet1d
+
+    X, _ = _spans(8, seed=7, freqs=[0.08, 0.1, 0.12])
+    torch.manual_seed(3)
+    members = [MultiWheelsetResNet1d(3, n_wheelsets=4, in_channels=5, **TINY).eval() for _ in range(2)]
+    with torch.no_grad():
+        logits = [m(torch.as_tensor(X)).numpy().astype(np.float64) for m in members]
+    e = [np.exp(z - z.max(1, keepdims=True)) for z in logits]
+    p = np.mean([a / a.sum(1, keepdims=True) for a in e], axis=0)  # the ensemble: mean member probability
+    threshold = float(np.median(p.max(1)))  # half the runs labelled
+    labels, conf = pseudo_labels(SeedEnsemble.from_models(members), X, threshold)
+    np.testing.assert_allclose(conf, p.max(1), rtol=1e-5)
+    np.testing.assert_array_equal(labels, np.where(p.max(1) >= threshold, p.argmax(1), -1))
+    assert 0 < (labels >= 0).sum() < len(X)
+    assert (pseudo_labels(members[0], X, 1.0)[0] == -1).all()
+    with pytest.raises(ValueError, match="threshold"):
+        pseudo_labels(members[0], X, 0.0)
+
+
+def test_transfer_learns_the_pseudo_labels_of_the_target_runs_they_belong_to():
+    kw = dict(width=8, layers=(0, 0, 0, 0), fc_dims=(32, 16), dropout=0.0)
+    Xs, ys = _spans(30, seed=1, amps=[0.4, 0.8, 1.2])          # source: the class is the tone amplitude
+    Xt, yt = _spans(60, seed=2, freqs=[0.06, 0.1, 0.14])       # target: the class is the tone frequency
+    source, _ = fit_degree_model(Xs, ys, num_classes=3, val_fraction=0.0, epochs=10, batch_size=16, lr=1e-3,
+                                 model_kwargs=kw, seed=0, progress=False, num_threads=1)
+    common = dict(epochs=25, batch_size=16, lr=2e-3, seed=0, progress=False, num_threads=1, k1=0.0, k2=0.0, k3=0.0)
+    half = np.where(np.arange(len(yt)) % 2 == 0, yt, -1)         # every other target run labelled
+    on = half >= 0
+    plain, _ = fit_transfer(source, Xs, ys, Xt, **common)
+    taught, hist = fit_transfer(source, Xs, ys, Xt, yt_pseudo=half, **common)
+    assert hist["pseudo_labelled"] == int(on.sum()) and hist["pseudo_ce"][-1] < 0.2 * hist["pseudo_ce"][0]
+    # the frequency classes come only from the pseudo-labels: the plain transfer does not read them
+    assert evaluate_accuracy(plain, Xt[on], half[on]) < 0.6
+    assert evaluate_accuracy(taught, Xt[on], half[on]) > 0.95
+    # the same labels given to other runs are learnt on those runs: each label goes with its own run
+    shuffled = np.random.default_rng(0).permutation(half)
+    moved, _ = fit_transfer(source, Xs, ys, Xt, yt_pseudo=shuffled, **common)
+    on_s = shuffled >= 0
+    assert evaluate_accuracy(moved, Xt[on_s], shuffled[on_s]) > 0.9
+    assert evaluate_accuracy(moved, Xt[on_s], yt[on_s]) < 0.6
+    # no run labelled: the plain transfer, weight for weight
+    none, _ = fit_transfer(source, Xs, ys, Xt, yt_pseudo=np.full(len(yt), -1), **common)
+    for (k, a), (_, b) in zip(plain.state_dict().items(), none.state_dict().items()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=k)
+    with pytest.raises(ValueError, match="yt_pseudo"):
+        fit_transfer(source, Xs, ys, Xt, yt_pseudo=half[:-1], **common)
+    with pytest.raises(ValueError, match="pseudo_weight"):
+        fit_transfer(source, Xs, ys, Xt, yt_pseudo=half, pseudo_weight=0.0, **common)

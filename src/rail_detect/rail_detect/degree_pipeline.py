@@ -39,7 +39,7 @@ from .degree_classes import degree_classes
 from .degree_input import N_DEGREE_CHANNELS
 from .degree_data import (LABEL_OF_DEFECT, DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs,
                           defect_place_targets, held_out_split, runs_of, wheel_flat_runs)
-from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels
+from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels, pseudo_labels
 from .ensemble import SeedEnsemble, ensemble_members
 from .model_store import ModelMetadata, degree_model_metadata
 from .resnet1d import MultiWheelsetResNet1d
@@ -108,6 +108,12 @@ class DegreeTrainSettings:
         Stage 3 on inputs with start-jitter margins: cut every source and target run at a start
         drawn afresh every step, as stage 2 trains (``fit_transfer(crop_length=...)``). False:
         each run is cut once, at a start drawn before training.
+    pseudo_threshold : float or None, default None
+        Stage 3 self-training: a teacher (:func:`transfer_degree`'s ``teacher``, else the source
+        model) reads every unlabelled target run at its exact start, and the runs whose top class
+        probability is at least this get that class as a pseudo-label, learnt with weight
+        ``pseudo_weight`` beside the Eq.-26 objective (``fit_transfer(yt_pseudo=...)``). None: off.
+    pseudo_weight : float, default 1.0
     seed : int
     ensemble : int, default 1
         Members of a seed ensemble (:class:`~rail_detect.ensemble.SeedEnsemble`): stage 2 trains
@@ -143,6 +149,8 @@ class DegreeTrainSettings:
     k_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     target_batchnorm: bool = True
     transfer_redraw: bool = False
+    pseudo_threshold: float | None = None
+    pseudo_weight: float = 1.0
     seed: int = 0
     ensemble: int = 1
     num_threads: int | None = 1
@@ -155,6 +163,11 @@ class DegreeTrainSettings:
             raise ValueError(f"jobs must be an integer >= 1 (processes for ensemble members); got {self.jobs!r}")
         if not self.offset_weight >= 0:
             raise ValueError(f"offset_weight must be >= 0 (0: no start-shift target); got {self.offset_weight!r}")
+        if self.pseudo_threshold is not None and not 0 < self.pseudo_threshold <= 1:
+            raise ValueError(f"pseudo_threshold must be in (0, 1] (a probability) or None (off); "
+                             f"got {self.pseudo_threshold!r}")
+        if not self.pseudo_weight > 0:
+            raise ValueError(f"pseudo_weight must be > 0; got {self.pseudo_weight!r}")
         if not self.place_weight >= 0:
             raise ValueError(f"place_weight must be >= 0 (0: no slab-place target); got {self.place_weight!r}")
 
@@ -393,12 +406,17 @@ def evaluate_degree(model: nn.Module, data: DegreeData, n_wheelsets: int | None 
 def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabelled: DegreeData,
                     method: str = "mfmm", settings: DegreeTrainSettings | None = None,
                     checkpoint_dir: str | Path | None = None, progress: bool = False,
-                    device: str | None = None, monitor: DegreeData | None = None
+                    device: str | None = None, monitor: DegreeData | None = None,
+                    teacher: nn.Module | None = None, target_pseudo_labels: np.ndarray | None = None,
                     ) -> tuple[nn.Module, dict[str, Any]]:
     """Stage 3: adapt ``source_model`` to the target vehicle with one Table-14 method.
 
     ``method="none"`` returns the source model unchanged. ``target_unlabelled.y`` is never read;
     ``monitor`` (labelled target data) only records per-epoch target accuracy in the history.
+    With ``settings.pseudo_threshold``, ``teacher`` (default: ``source_model``; e.g. a stage-3
+    model already adapted to this target) labels the target runs once, read at their exact
+    starts, and every member learns the confident labels (``target_pseudo_labels`` gives them
+    directly: int (N_t,), -1 for none).
     """
     if method not in TRANSFER_METHODS:
         raise ValueError(f"method must be one of {list(TRANSFER_METHODS)}; got {method!r}")
@@ -406,13 +424,17 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
     k = TRANSFER_METHODS[method]
     if k is None:
         return source_model, {"method": "none"}
+    nw = getattr(source_model, "n_wheelsets", source.X.shape[1])
+    if st.pseudo_threshold is not None and target_pseudo_labels is None:
+        target_pseudo_labels, _ = pseudo_labels(teacher if teacher is not None else source_model,
+                                                _inputs(target_unlabelled.centred(), nw), st.pseudo_threshold,
+                                                device=device)
     if isinstance(source_model, SeedEnsemble):
         members, hists = _per_member(st, len(source_model.members), checkpoint_dir, lambda i, st_i, ck: transfer_degree(
             source_model.members[i], source, target_unlabelled, method, st_i, checkpoint_dir=ck, progress=progress,
-            device=device, monitor=monitor))
+            device=device, monitor=monitor, target_pseudo_labels=target_pseudo_labels))
         return SeedEnsemble.from_models(members).eval(), {"method": method, "members": hists}
     k1, k2, k3 = (a * b for a, b in zip(k, st.k_scale))
-    nw = getattr(source_model, "n_wheelsets", source.X.shape[1])
     # inputs with margins: adapt on spans cut at drawn starts, as the node will feed the model
     crop: dict[str, Any] = {}
     if st.transfer_redraw and source.margin:
@@ -431,7 +453,8 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
         seed=st.seed, checkpoint_dir=checkpoint_dir, progress=progress, device=device,
         num_threads=st.num_threads, target_batchnorm=st.target_batchnorm,
         Xt_monitor=None if monitor is None else _inputs(monitor, nw),
-        yt_monitor=None if monitor is None else monitor.y, **crop)
+        yt_monitor=None if monitor is None else monitor.y, yt_pseudo=target_pseudo_labels,
+        pseudo_weight=st.pseudo_weight, **crop)
     hist["method"] = method
     return model, hist
 

@@ -49,6 +49,7 @@ __all__ = [
     "plot_training_history",
     "adapt_batchnorm",
     "crop_inputs",
+    "pseudo_labels",
 ]
 
 
@@ -149,6 +150,39 @@ def predict_labels(model: nn.Module, X: Any, batch_size: int = 256,
         for i in range(0, x.shape[0], batch_size):
             out.append(model(x[i:i + batch_size].to(dev)).argmax(1).cpu())
     return torch.cat(out).numpy()
+
+
+def pseudo_labels(teacher: nn.Module, X: Any, threshold: float, batch_size: int = 256,
+                  device: str | torch.device | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Confident labels of unlabelled inputs ``(N, nw, C, L)`` by a ``teacher`` network.
+
+    Parameters
+    ----------
+    teacher : nn.Module
+        Classifier returning logits (or log-probabilities, as a
+        :class:`~rail_detect.ensemble.SeedEnsemble`); run in eval mode.
+    threshold : float in (0, 1]
+        Least softmax probability of the top class for a label.
+
+    Returns
+    -------
+    labels : int64 array (N,)
+        The teacher's class where its probability is at least ``threshold``, else ``-1``.
+    confidence : float array (N,)
+        The top-class probability.
+    """
+    if not 0 < threshold <= 1:
+        raise ValueError(f"threshold must be in (0, 1] (a probability); got {threshold!r}")
+    dev = resolve_device(device)
+    x = _as_inputs(X, "X")
+    teacher = teacher.to(dev).eval()
+    probs = []
+    with torch.no_grad():
+        for i in range(0, x.shape[0], batch_size):
+            probs.append(torch.softmax(teacher(x[i:i + batch_size].to(dev)), dim=1).cpu())
+    conf, top = torch.cat(probs).max(dim=1)
+    labels = np.where(conf.numpy() >= threshold, top.numpy(), -1).astype(np.int64)
+    return labels, conf.numpy().astype(np.float64)
 
 
 def evaluate_accuracy(model: nn.Module, X: Any, y: Any, batch_size: int = 256,
@@ -605,6 +639,8 @@ def fit_transfer(
     target_batchnorm: bool = False,
     crop_length: int | None = None,
     crop_rms_normalise: bool = False,
+    yt_pseudo: Any = None,
+    pseudo_weight: float = 1.0,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Stage 3: adapt a trained degree network to an unlabelled target domain with MFMM.
 
@@ -640,14 +676,20 @@ def fit_transfer(
         must then be cut already. Default: the whole inputs, as given.
     crop_rms_normalise : bool, default False
         Normalise each crop by its own reference RMS (``crop_inputs(rms_normalise=True)``).
+    yt_pseudo : int array (N_t,), optional
+        Pseudo-labels of the target spans (:func:`pseudo_labels`; ``-1``: none). Each step adds
+        ``pseudo_weight`` times the cross-entropy of the batch's pseudo-labelled target spans
+        (self-training). Default: none, the objective of Eq. 26 alone.
+    pseudo_weight : float, default 1.0
+        Weight of that term (> 0).
 
     Returns
     -------
     model : nn.Module
         Adapted network on the CPU, eval mode.
     history : dict
-        Per-epoch means of ``total, ce, mmd, coral, mom``, ``time_s`` and (if monitored)
-        ``target_acc``; plus ``device``.
+        Per-epoch means of ``total, ce, mmd, coral, mom`` (and ``pseudo_ce`` with pseudo-labels),
+        ``time_s`` and (if monitored) ``target_acc``; plus ``device``.
     """
     if not hasattr(source_model, "head") or not hasattr(source_model, "backbone"):
         raise TypeError("source_model must have .backbone and a ClassifierHead .head (a rail_detect degree model)")
@@ -665,6 +707,15 @@ def fit_transfer(
     if not 1 <= crop <= full:
         raise ValueError(f"crop_length must be in 1..{full} (the input length); got {crop_length!r}")
     spare = full - crop
+    pseudo = yt_pseudo is not None
+    if pseudo:
+        ytp = np.asarray(yt_pseudo)
+        if ytp.shape != (xt.shape[0],) or not np.issubdtype(ytp.dtype, np.integer) or ytp.min(initial=0) < -1:
+            raise ValueError(f"yt_pseudo must be integer class indices (-1: no label) of shape ({xt.shape[0]},); "
+                             f"got dtype {ytp.dtype}, shape {ytp.shape}")
+        if not pseudo_weight > 0:
+            raise ValueError(f"pseudo_weight must be > 0; got {pseudo_weight!r}")
+        ytp_t = torch.as_tensor(ytp, dtype=torch.long)
     monitor = Xt_monitor is not None
     if monitor:
         xm = _as_inputs(Xt_monitor, "Xt_monitor")
@@ -679,7 +730,7 @@ def fit_transfer(
         model = copy.deepcopy(source_model).to(dev)
         opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay)
         rng = np.random.default_rng(seed + 1)
-        keys = ("total", "ce", "mmd", "coral", "mom")
+        keys = ("total", "ce", "mmd", "coral", "mom") + (("pseudo_ce",) if pseudo else ())
         hist: dict[str, list[float]] = {k: [] for k in ("epoch",) + keys + ("time_s",)}
         if monitor:
             hist["target_acc"] = []
@@ -710,6 +761,13 @@ def fit_transfer(
                 loss, parts = mfmm_loss(logits[:len(bi)], yst[torch.as_tensor(bi)].to(dev),
                                         feats[:len(bi)], feats[len(bi):], k1, k2, k3,
                                         moment_order, bandwidth_multipliers)
+                if pseudo:
+                    yb = ytp_t[torch.as_tensor(bt)].to(dev)
+                    has = yb >= 0
+                    pce = (F.cross_entropy(logits[len(bi):][has], yb[has]) if bool(has.any())
+                           else logits.new_zeros(()))
+                    loss = loss + pseudo_weight * pce
+                    parts = dict(parts, total=float(loss.detach()), pseudo_ce=float(pce.detach()))
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -734,6 +792,8 @@ def fit_transfer(
     history: dict[str, Any] = dict(hist)
     history.update(device=str(dev), k1=k1, k2=k2, k3=k3, target_batchnorm=bool(target_batchnorm),
                    crop_length=crop)
+    if pseudo:
+        history.update(pseudo_weight=float(pseudo_weight), pseudo_labelled=int((ytp >= 0).sum()))
     return model, history
 
 

@@ -138,9 +138,40 @@ def add_stage3_parser(verbs: Any) -> None:
     p.add_argument("--transfer-redraw", action="store_true",
                    help="models trained for an uncertain start: cut every run at a start drawn afresh every "
                         "step, as stage 2 trains (default: each run cut once, before training)")
+    p.add_argument("--pseudo-threshold", type=float, default=None, metavar="P",
+                   help="self-training: target runs that the teacher reads with top-class probability >= P "
+                        "(0 < P <= 1) are learnt with the teacher's class (default: off)")
+    p.add_argument("--pseudo-weight", type=float, default=1.0,
+                   help="weight of the pseudo-label cross-entropy (default 1)")
+    p.add_argument("--pseudo-labels-from", default=None, metavar="MODEL",
+                   help="teacher for --pseudo-threshold: a stage-3 model of the same defect adapted to the "
+                        "target vehicle, or a stage-2 model of the same defect (default: the source model)")
     p.add_argument("--checkpoint-dir", default=None, help="default: OUT.ckpt/")
     _train_args(p)
     p.set_defaults(func=cmd_stage3)
+
+
+def _teacher(args: argparse.Namespace, defect: str, span: Any, target_vehicle: str) -> tuple[Any, dict[str, Any]]:
+    """The model of ``--pseudo-labels-from`` (or None) and the metadata entry that names it."""
+    if args.pseudo_labels_from is None:
+        return None, {}
+    if args.pseudo_threshold is None:
+        raise ValueError("--pseudo-labels-from needs --pseudo-threshold (the teacher is used for pseudo-labels only)")
+    from rail_detect.model_store import load_torch_model
+
+    model, meta = load_torch_model(args.pseudo_labels_from)
+    kinds = (f"stage2_degree/{defect}", f"stage3_degree/{defect}")
+    if meta.model_kind not in kinds:
+        raise ValueError(f"--pseudo-labels-from: {args.pseudo_labels_from} is a {meta.model_kind!r} model; "
+                         f"allowed: {list(kinds)}")
+    if meta.model_kind.startswith("stage3") and meta.vehicle_type != target_vehicle:
+        raise ValueError(f"--pseudo-labels-from: {args.pseudo_labels_from} is adapted to {meta.vehicle_type!r}, "
+                         f"not the target vehicle {target_vehicle!r}")
+    if meta.extra.get("span") != span.to_dict():
+        raise ValueError(f"--pseudo-labels-from: {args.pseudo_labels_from} reads spans built otherwise than the "
+                         f"source model's (span settings differ)")
+    return model, {"pseudo_labels_from": f"{args.pseudo_labels_from} ({meta.model_kind}, {meta.vehicle_type}, "
+                                         f"manifest {meta.training_manifest_sha256[:12]})"}
 
 
 def _settings(args: argparse.Namespace, **extra: Any) -> Any:
@@ -282,11 +313,13 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
                                                                 progress))
         s_tr, _ = held_out_split(src, args.test_speeds)
         t_tr, t_te = held_out_split(tgt, args.test_speeds)
+        teacher, teacher_extra = _teacher(args, defect, span, tgt_vehicle)
     except (ValueError, FileNotFoundError, ModelFileError, KeyError) as exc:
         return f"railmon train stage3: {exc}"
     try:
         st = _settings(args, k_scale=tuple(args.k), target_batchnorm=not args.no_target_batchnorm,
-                       transfer_redraw=args.transfer_redraw)
+                       transfer_redraw=args.transfer_redraw, pseudo_threshold=args.pseudo_threshold,
+                       pseudo_weight=args.pseudo_weight)
     except ValueError as exc:
         return f"railmon train stage3: {exc}"
     out = Path(args.out)
@@ -296,13 +329,17 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
     print(f"stage 3 {defect}: {src_vehicle} -> {tgt_vehicle} by {args.method}; {int(s_tr.sum())} labelled source "
           f"runs, {int(t_tr.sum())} unlabelled target runs, {len(target_test)} held-out target runs")
     model, hist = transfer_degree(src_model, src.subset(s_tr), tgt.subset(t_tr), args.method, st,
-                                  checkpoint_dir=ckpt, progress=progress)
+                                  checkpoint_dir=ckpt, progress=progress, teacher=teacher)
+    if st.pseudo_threshold is not None:
+        h0 = hist["members"][0] if "members" in hist else hist
+        print(f"pseudo-labels: {h0['pseudo_labelled']} of {int(t_tr.sum())} target runs at probability >= "
+              f"{st.pseudo_threshold:g}, from {teacher_extra.get('pseudo_labels_from', args.source_model)}")
     after = evaluate_degree(model, target_test)
     metrics = {"target_test_accuracy": after["accuracy"], "no_transfer_accuracy": before,
                "macro_precision": after["macro_precision"], "macro_recall": after["macro_recall"],
                "test_speeds_kmh": list(args.test_speeds)}
     save_torch_model(out, model, stage3_metadata(model, src_meta, tgt.subset(t_tr), tgt_vehicle, args.method, st,
-                                                 metrics, {"source_model": str(args.source_model)}))
+                                                 metrics, {"source_model": str(args.source_model), **teacher_extra}))
     plot_training_history(hist, out.with_name(out.name + ".history.png"), f"stage 3 {defect} {src_vehicle}->{tgt_vehicle}")
     print(f"wrote {out}: held-out {tgt_vehicle} accuracy {100 * before:.2f}% without transfer -> "
           f"{100 * after['accuracy']:.2f}% with {args.method}")
