@@ -142,14 +142,20 @@ def _evaluate(model: nn.Module, X: Tensor, y: Tensor, device: torch.device, batc
 def predict_labels(model: nn.Module, X: Any, batch_size: int = 256,
                    device: str | torch.device | None = None) -> np.ndarray:
     """Predicted labels ``(N,)`` of inputs ``(N, nw, C, L)`` (eval mode, no gradient)."""
+    return _batched_outputs(model, X, batch_size, device, lambda z: z.argmax(1)).numpy()
+
+
+def _batched_outputs(model: nn.Module, X: Any, batch_size: int, device: str | torch.device | None,
+                     reduce: Any) -> Tensor:
+    """``reduce(model(batch))`` over the batches of ``X``, concatenated on the CPU (eval mode, no gradient)."""
     dev = resolve_device(device)
     x = _as_inputs(X, "X")
     model = model.to(dev).eval()
     out = []
     with torch.no_grad():
         for i in range(0, x.shape[0], batch_size):
-            out.append(model(x[i:i + batch_size].to(dev)).argmax(1).cpu())
-    return torch.cat(out).numpy()
+            out.append(reduce(model(x[i:i + batch_size].to(dev))).cpu())
+    return torch.cat(out)
 
 
 def pseudo_labels(teacher: nn.Module, X: Any, threshold: float, batch_size: int = 256,
@@ -173,14 +179,7 @@ def pseudo_labels(teacher: nn.Module, X: Any, threshold: float, batch_size: int 
     """
     if not 0 < threshold <= 1:
         raise ValueError(f"threshold must be in (0, 1] (a probability); got {threshold!r}")
-    dev = resolve_device(device)
-    x = _as_inputs(X, "X")
-    teacher = teacher.to(dev).eval()
-    probs = []
-    with torch.no_grad():
-        for i in range(0, x.shape[0], batch_size):
-            probs.append(torch.softmax(teacher(x[i:i + batch_size].to(dev)), dim=1).cpu())
-    conf, top = torch.cat(probs).max(dim=1)
+    conf, top = _batched_outputs(teacher, X, batch_size, device, lambda z: torch.softmax(z, dim=1)).max(dim=1)
     labels = np.where(conf.numpy() >= threshold, top.numpy(), -1).astype(np.int64)
     return labels, conf.numpy().astype(np.float64)
 
