@@ -65,6 +65,18 @@ def test_train_stage2_writes_a_seed_ensemble_and_stage3_adapts_it_to_the_other_v
     assert res["models"][m2.name]["accuracy"] == pytest.approx(meta.metrics["test_accuracy"])
     assert res["models"][m3.name]["accuracy"] == pytest.approx(meta3.metrics["target_test_accuracy"])
     assert res["models"][m3.name]["vehicle"] == "CRH2" and res["models"][m3.name]["stage"] == 3
+    # Table 14's "not transfer": the source file the stage-3 model names, read on the same target runs,
+    # equals what `train stage3` measured before adapting
+    none = res["models"][m3.name]["not_transfer"]
+    assert meta3.extra["source_model_version"].startswith("stage2_ca_void_CRH3@")
+    assert none["model"] == m2.name and none["matched_by"] == "version" and none["n"] == 2
+    assert none["accuracy"] == pytest.approx(meta3.metrics["no_transfer_accuracy"])
+    md = (report / "degree_models.md").read_text()
+    assert "## Beside seed 000: Tables 11 and 14, Fig. 14" in md
+    assert f"| `{m3.name}` | CA mortar disengagement (length) | CRH3->CRH2 | 2 | " \
+           f"{100 * none['accuracy']:.2f}% (76.25%) | {100 * res['models'][m3.name]['accuracy']:.2f}% (99.58%) | MFMM |" in md
+    assert f"| `{m2.name}` | CA mortar disengagement (length) | CRH3 | 2 | " \
+           f"{100 * res['models'][m2.name]['accuracy']:.2f}% (99.58%) |" in md
     groups = res["models"][m2.name]["groups"]  # per void length: one run each
     assert set(groups) == {"1.3", "3.25"} and all(g["n"] == 1 for g in groups.values())
     assert sum(g["accuracy"] for g in groups.values()) / 2 == pytest.approx(res["models"][m2.name]["accuracy"])

@@ -60,7 +60,7 @@ from .degree_classes import DegreeClasses
 from .degree_data import (DEFECT_OF_LABEL, DegreeSpanConfig, decimate_record, estimate_wavelength_m,
                           normalise_reference_rms, transform_input, wheelset_span_records)
 from .degree_input import build_degree_input
-from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_model
+from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_model, model_version
 
 __all__ = ["DEFAULT_START_SHIFTS_M", "DegreeEstimate", "DegreeModel", "DegreeEstimator", "concatenate_blocks",
            "default_model_dir", "flat_substitutes", "has_axle_box_sides", "shift_samples", "wheelset_records_of"]
@@ -168,7 +168,7 @@ class DegreeModel:
 
     @property
     def version(self) -> str:
-        return f"{self.path.stem}@{self.metadata.training_manifest_sha256[:12]}.{self.file_sha256[:8]}"
+        return model_version(self.path, self.metadata.training_manifest_sha256, self.file_sha256)
 
 
 def concatenate_blocks(blocks: Sequence[Any]) -> tuple[np.ndarray, tuple[str, ...], float, float, float, np.ndarray]:

@@ -12,7 +12,9 @@ the training sweep (one-rail fastener looseness).
 
 :func:`write_degree_model_report` writes ``degree_models.md`` (accuracy, within one class,
 mean absolute and signed degree error per model) with a confusion-matrix PNG per model, and
-``degree_models.json``.
+``degree_models.json``. Where the models allow, it sets them beside seed 000: Table 11 (4 wheelsets /
+proposed) and Fig. 14's precision and recall from the stage-2 models, Table 14 from the stage-3 models
+and the stage-2 models they were adapted from ("not transfer").
 """
 
 from __future__ import annotations
@@ -27,11 +29,11 @@ import torch
 
 from .degree_classes import degree_classes
 from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, runs_of
-from .degree_estimator import DegreeEstimator, shift_samples
+from .degree_estimator import DegreeEstimator, DegreeModel, shift_samples
 from .degree_pipeline import classification_metrics
-from .degree_report import DEFECT_TITLES, confusion_errors, plot_confusion
+from .degree_report import DEFECT_TITLES, PAPER, _get, _pct, confusion_errors, plot_confusion
 
-__all__ = ["evaluate_degree_models", "shift_averaged_labels", "write_degree_model_report"]
+__all__ = ["evaluate_degree_models", "shift_averaged_labels", "source_model_of", "write_degree_model_report"]
 
 
 def _summary(y: np.ndarray, pred: np.ndarray, defect: str) -> dict[str, Any]:
@@ -61,6 +63,30 @@ def shift_averaged_labels(model: Callable[[torch.Tensor], torch.Tensor], data: D
             prob = prob + torch.cat([torch.softmax(model(torch.as_tensor(x[i:i + batch_size])), 1)
                                      for i in range(0, len(x), batch_size)]).numpy()
     return np.asarray(prob).argmax(1) if len(data) else np.zeros(0, dtype=int)
+
+
+def source_model_of(model: DegreeModel, candidates: Sequence[DegreeModel]) -> tuple[DegreeModel | None, str]:
+    """The stage-2 model among ``candidates`` that the stage-3 ``model`` was adapted from, and how it was found.
+
+    By the source file's version the stage-3 metadata records (``extra.source_model_version``), else (older
+    files) by defect, source vehicle and training manifest (``extra.source_training_manifest_sha256``): a
+    stage-2 model trained on the same runs, not necessarily the same weights. Returns ``(None, reason)``
+    when none matches.
+    """
+    ex = model.metadata.extra
+    stage2 = [c for c in candidates if c.stage == 2 and c.defect == model.defect
+              and c.metadata.vehicle_type == ex.get("source_vehicle_type")]
+    version = ex.get("source_model_version")
+    if version:
+        hit = next((c for c in stage2 if c.version == version), None)
+        return (hit, "version") if hit else (None, f"no stage-2 model of version {version} beside it")
+    manifest = ex.get("source_training_manifest_sha256")
+    hits = [c for c in stage2 if manifest and c.metadata.training_manifest_sha256 == manifest]
+    if len(hits) == 1:
+        return hits[0], "training manifest"
+    return None, (f"{len(hits)} stage-2 {ex.get('source_vehicle_type')} models share its source's training "
+                  f"manifest" if hits else f"no stage-2 {ex.get('source_vehicle_type')} model of its source's "
+                  f"training manifest {str(manifest)[:12]} beside it")
 
 
 def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model_dir: str | Path | None = None,
@@ -106,7 +132,10 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         {"defect", "stage", "vehicle", "source_vehicle", "n", "accuracy", "within_one_class",
         "mean_abs_error", "mean_signed_error", "unit", "confusion", "groups", ...}}, "skipped":
         {file name: reason}}``. A model without matching runs in the dataset is listed in
-        ``skipped``. Errors are in the class unit, signed as predicted minus true.
+        ``skipped``. Errors are in the class unit, signed as predicted minus true. A stage-3 model's
+        entry also holds its ``"method"`` and, as Table 14's "not transfer", ``"not_transfer"``: the
+        figures of the stage-2 model it was adapted from (:func:`source_model_of`), read on the same
+        inputs, starts and shifts, or ``"not_transfer_skipped"`` with the reason there is none.
 
     Raises
     ------
@@ -147,12 +176,24 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
             skipped[m.path.name] = data
             continue
         shifts = est.shifts_of(m)
-        pred = shift_averaged_labels(m.inference, data, data.start_offsets(seed, within_m=float(start_jitter_m)),
-                                     shift_samples(shifts, trained))
+        offsets = data.start_offsets(seed, within_m=float(start_jitter_m))
+        pred = shift_averaged_labels(m.inference, data, offsets, shift_samples(shifts, trained))
         row = {**_summary(data.y, pred, m.defect), "defect": m.defect, "stage": m.stage, "vehicle": vehicle,
                "source_vehicle": meta.extra.get("source_vehicle_type"), "unit": degree_classes(m.defect).unit,
                "version": m.version, "speeds_kmh": sorted(set(data.speed_kmh.tolist())),
                "start_shifts_m": list(shifts)}
+        if m.stage == 3:
+            row["method"] = meta.extra.get("method")
+            source, how = source_model_of(m, est.models)
+            if source is None:
+                row["not_transfer_skipped"] = how
+            elif est.span_config(source) != trained:
+                row["not_transfer_skipped"] = f"{source.path.name} builds its inputs with other span settings"
+            else:  # Table 14's "not transfer": the source model on the very inputs the stage-3 model read
+                src_pred = shift_averaged_labels(source.inference, data, offsets,
+                                                 shift_samples(est.shifts_of(source), trained))
+                row["not_transfer"] = {**_summary(data.y, src_pred, m.defect), "model": source.path.name,
+                                       "version": source.version, "matched_by": how}
         if group_by:
             values = np.array([_group_value(spec, group_by) for _, spec in runs_of(dataset_dir, data.run_id)])
             row["groups"] = {v: _summary(data.y[values == v], pred[values == v], m.defect)
@@ -163,6 +204,52 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
                          + "; ".join(f"{k}: {v}" for k, v in skipped.items()))
     return {"datasets": dataset_dirs(dataset_dir), "model_dir": str(model_dir or "shipped models"), "speeds_kmh": speeds,
             "group_by": group_by, "start_jitter_m": float(start_jitter_m), "models": models, "skipped": skipped}
+
+
+def _paper_section(results: Mapping[str, Any]) -> list[str]:
+    """Table 11 / Fig. 14 rows of the stage-2 models and Table 14 rows of the stage-3 models, the paper's
+    figures in brackets (none when the results hold neither)."""
+    rows = results["models"]
+    stage2 = [(n, r) for n, r in rows.items() if r["stage"] == 2]
+    stage3 = [(n, r) for n, r in rows.items() if r["stage"] == 3]
+    if not (stage2 or stage3):
+        return []
+
+    def cell(ours: Any, paper: Any) -> str:
+        return f"{_pct(ours)} ({_pct(paper, ours=False)})"
+
+    jit = results.get("start_jitter_m")
+    lines = ["", "## Beside seed 000: Tables 11 and 14, Fig. 14", "",
+             "The paper's figures in brackets. Its test runs are a random 20 % of its runs; these are the runs "
+             "named above" + (f", each read from a start drawn within +-{jit:g} m of the exact one "
+                              "(the paper reads exact starts)" if jit else "") + "."]
+    if stage2:
+        keys = ("accuracy", "macro_precision", "micro_precision", "macro_recall", "micro_recall")
+        lines += ["", "Table 11, 4 wheelsets / proposed, with Fig. 14's precision and recall (the paper gives "
+                  "those for one vehicle it does not name):", "",
+                  "| Model | Defect | Vehicle | n | accuracy | macro precision | micro precision | macro recall "
+                  "| micro recall |", "|---|---|---|---|---|---|---|---|---|"]
+        for name, r in stage2:
+            paper = {**PAPER["fig14"].get(r["defect"], {})}
+            paper["accuracy"] = _get(PAPER, "table11", r["defect"], r["vehicle"], "4 wheelsets")
+            lines.append(f"| `{name}` | {DEFECT_TITLES[r['defect']]} | {r['vehicle']} | {r['n']} | "
+                         + " | ".join(cell(r.get(k), paper.get(k)) for k in keys) + " |")
+    if stage3:
+        lines += ["", "Table 14, transfer to the other vehicle without its labels (not transfer: the stage-2 "
+                  "model it was adapted from, on the same runs):", "",
+                  "| Model | Defect | Transfer | n | Not transfer | Adapted | Method | source model |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for name, r in stage3:
+            key = f"{r['source_vehicle']}->{r['vehicle']}"
+            method = str(r.get("method") or "-")
+            none = r.get("not_transfer") or {}
+            src = (f"`{none['model']}` (by {none['matched_by']})" if none
+                   else f"none: {r.get('not_transfer_skipped', '-')}")
+            lines.append(f"| `{name}` | {DEFECT_TITLES[r['defect']]} | {key} | {r['n']} | "
+                         f"{cell(none.get('accuracy'), _get(PAPER, 'table14', r['defect'], key, 'none'))} | "
+                         f"{cell(r['accuracy'], _get(PAPER, 'table14', r['defect'], key, method))} | "
+                         f"{method.upper()} | {src} |")
+    return lines
 
 
 def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -> Path:
@@ -197,6 +284,7 @@ def write_degree_model_report(results: Mapping[str, Any], out_dir: str | Path) -
         png = plot_confusion(r["confusion"], r["defect"], f"{name}: accuracy {100 * r['accuracy']:.1f}%",
                              out / f"confusion_{Path(name).stem}.png")
         images.append(f"![{name}]({png.name})")
+    lines += _paper_section(results)
     if results.get("skipped"):
         lines += ["", "Models without matching runs:", ""]
         lines += [f"* `{k}`: {v}" for k, v in results["skipped"].items()]

@@ -516,11 +516,16 @@ def stage2_metadata(model: nn.Module, train: DegreeData, vehicle: str, metrics: 
 
 def stage3_metadata(model: nn.Module, source_meta: ModelMetadata, target: DegreeData, target_vehicle: str,
                     method: str, settings: DegreeTrainSettings, metrics: dict[str, Any],
-                    extra: dict[str, Any] | None = None) -> ModelMetadata:
-    """Metadata of a stage-3 adapted model (vehicle_type = target vehicle)."""
+                    extra: dict[str, Any] | None = None, source_version: str | None = None) -> ModelMetadata:
+    """Metadata of a stage-3 adapted model (vehicle_type = target vehicle).
+
+    ``source_version``: the source model file's version (:func:`~rail_detect.model_store.model_version`),
+    recorded as ``extra.source_model_version`` so that a reader finds the very file it was adapted from.
+    """
     k = TRANSFER_METHODS[method] or (0.0, 0.0, 0.0)
     ex = {**source_meta.extra, "source_vehicle_type": source_meta.vehicle_type,
           "source_training_manifest_sha256": source_meta.training_manifest_sha256,
+          **({"source_model_version": source_version} if source_version else {}),
           "method": method, "k": [a * b for a, b in zip(k, settings.k_scale)],
           "target_batchnorm": settings.target_batchnorm, "settings": settings.to_dict(),
           **_gain_extra(target, target_vehicle), **(extra or {})}
@@ -836,13 +841,15 @@ def run_degree_experiments(
                         res.setdefault("jittered", {}).setdefault("table14", {}).setdefault(defect, {}).setdefault(
                             key, {})[method] = evaluate_degree(mt, test_of[tgt].jittered(st.seed + 7))["accuracy"]
                     if method == "mfmm" and out is not None:
-                        from .model_store import read_metadata
+                        from .model_store import model_version, read_metadata
 
-                        smeta = read_metadata(out / f"stage2_{defect}_{src}.pt")
+                        spath = out / f"stage2_{defect}_{src}.pt"
+                        smeta = read_metadata(spath)
                         meta = stage3_metadata(mt, smeta, train_of[tgt], tgt, method, st,
                                                {"target_test_accuracy": row14[method],
                                                 "no_transfer_accuracy": row14["none"],
-                                                "test_speeds_kmh": [float(s) for s in test_speeds_kmh]})
+                                                "test_speeds_kmh": [float(s) for s in test_speeds_kmh]},
+                                               source_version=model_version(spath, smeta.training_manifest_sha256))
                         save_torch_model(out / f"stage3_{defect}_{src}_to_{tgt}.pt", mt, meta)
                     save()
                 # AdaBN alone (no training): isolates what the target BatchNorm statistics give

@@ -41,6 +41,7 @@ __all__ = [
     "TORCH_ARCHITECTURES",
     "ModelFileError",
     "file_sha256",
+    "model_version",
     "ModelMetadata",
     "library_versions",
     "manifest_hash",
@@ -317,6 +318,16 @@ def file_sha256(p: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def model_version(path: str | Path, training_manifest_sha256: str, sha256: str | None = None) -> str:
+    """A model file's version as reports and DefectReports name it: ``<stem>@<manifest[:12]>.<file[:8]>``.
+
+    ``sha256``: the file's :func:`file_sha256` (read from ``path`` when not given).
+    """
+    p = Path(path)
+    digest = sha256 if sha256 is not None else file_sha256(p)
+    return f"{p.stem}@{training_manifest_sha256[:12]}.{digest[:8]}"
 
 
 def save_sklearn_model(path: str | Path, estimator: Any, metadata: ModelMetadata) -> Path:

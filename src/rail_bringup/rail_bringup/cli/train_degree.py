@@ -288,7 +288,7 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
     from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split
     from rail_detect.degree_pipeline import evaluate_degree, stage3_metadata, transfer_degree
     from rail_detect.degree_training import plot_training_history
-    from rail_detect.model_store import ModelFileError, load_torch_model, save_torch_model
+    from rail_detect.model_store import ModelFileError, load_torch_model, model_version, save_torch_model
 
     try:
         src_model, src_meta = load_torch_model(args.source_model)
@@ -338,8 +338,10 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
     metrics = {"target_test_accuracy": after["accuracy"], "no_transfer_accuracy": before,
                "macro_precision": after["macro_precision"], "macro_recall": after["macro_recall"],
                "test_speeds_kmh": list(args.test_speeds)}
+    source_version = model_version(args.source_model, src_meta.training_manifest_sha256)
     save_torch_model(out, model, stage3_metadata(model, src_meta, tgt.subset(t_tr), tgt_vehicle, args.method, st,
-                                                 metrics, {"source_model": str(args.source_model), **teacher_extra}))
+                                                 metrics, {"source_model": str(args.source_model), **teacher_extra},
+                                                 source_version=source_version))
     plot_training_history(hist, out.with_name(out.name + ".history.png"), f"stage 3 {defect} {src_vehicle}->{tgt_vehicle}")
     print(f"wrote {out}: held-out {tgt_vehicle} accuracy {100 * before:.2f}% without transfer -> "
           f"{100 * after['accuracy']:.2f}% with {args.method}")
