@@ -103,3 +103,21 @@ def test_gain_does_not_depend_on_depth():
     _, g1 = measure_corrugation_gain('CRH3', 300, 0.13, depth_mm=0.04)
     _, g2 = measure_corrugation_gain('CRH3', 300, 0.13, depth_mm=0.10)
     np.testing.assert_allclose(g1, g2, rtol=0.02)
+
+
+@pytest.mark.parametrize("vehicle", ["CRH3", "CRH2"])
+def test_the_shipped_models_gain_matches_fresh_calibration_runs_between_its_grid_speeds(vehicle):
+    """The gain a shipped corrugation model carries (grid 200-400 km/h, 40 km/h apart) against a
+    calibration run at the held-out 275 and 325 km/h: within 4 % at the paper's four wavelengths
+    (the stage-2 depth classes are 11-25 % apart)."""
+    from rail_detect.degree_estimator import DegreeEstimator
+
+    est = DegreeEstimator.from_directory()
+    model = next(m for m in est.models if m.path.name == f"stage2_corrugation_{vehicle}.pt")
+    gain = est.gain_of(model)
+    for speed_kmh in (275.0, 325.0):
+        for lam in (0.12, 0.13, 0.14, 0.15):
+            wheelsets, g = measure_corrugation_gain(vehicle, speed_kmh, lam, depth_mm=gain.depth_mm)
+            assert tuple(wheelsets) == tuple(gain.wheelsets)
+            np.testing.assert_allclose(gain.gain(speed_kmh / 3.6, lam, np.array(wheelsets)), g, rtol=0.04,
+                                       err_msg=f"{vehicle} at {speed_kmh} km/h, {lam} m")
