@@ -125,6 +125,14 @@ def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its
     for name in ("stage2_ca_void_CRH3.pt", "stage2_ca_void_CRH2.pt", "stage3_ca_void_CRH3_to_CRH2.pt"):
         model, _ = load_torch_model(models / name)
         assert isinstance(model, SeedEnsemble) and len(model.members) == 2
+    # each kept stage-3 file names the kept stage-2 file it was adapted from, and the saved models read
+    # its MFMM and not-transfer figures again
+    read = evaluate_degree_models(pair_dataset, models, speeds_kmh=[300], progress=False)["models"]
+    for src, tgt in (("CRH3", "CRH2"), ("CRH2", "CRH3")):
+        row = read[f"stage3_ca_void_{src}_to_{tgt}.pt"]
+        assert row["not_transfer"]["model"] == f"stage2_ca_void_{src}.pt" and row["not_transfer"]["matched_by"] == "version"
+        assert row["accuracy"] == pytest.approx(res["table14"]["ca_void"][f"{src}->{tgt}"]["mfmm"])
+        assert row["not_transfer"]["accuracy"] == pytest.approx(res["table14"]["ca_void"][f"{src}->{tgt}"]["none"])
 
 
 def test_railmon_evaluate_runs_only_the_transfer_methods_asked_for(pair_dataset, tmp_path):
