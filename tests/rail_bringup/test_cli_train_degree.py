@@ -104,6 +104,19 @@ def test_train_stage2_names_a_bad_ensemble_size_and_a_missing_dataset(pair_datas
     assert isinstance(msg, str) and "nowhere" in msg and not out.exists()
 
 
+def test_train_stage2_on_soft_ordinal_labels_records_their_width_and_refuses_a_negative_one(pair_dataset, tmp_path):
+    out = tmp_path / "m.pt"
+    rc = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
+                       "--out", str(out), "--ordinal-sigma", "0.5", *SPAN, *COMMON])
+    assert rc == 0, rc
+    _, meta = load_torch_model(out, expected_kind="stage2_degree/ca_void")
+    assert meta.extra["settings"]["ordinal_sigma"] == 0.5
+    bad = tmp_path / "bad.pt"
+    msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
+                        "--out", str(bad), "--ordinal-sigma", "-1", *SPAN, *COMMON])
+    assert isinstance(msg, str) and "ordinal_sigma must be a finite number >= 0" in msg and not bad.exists()
+
+
 def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its_models(pair_dataset, tmp_path):
     import json
 

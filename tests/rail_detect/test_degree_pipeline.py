@@ -347,6 +347,14 @@ def test_settings_record_whether_stage3_redraws_its_crops():
     assert DegreeTrainSettings(transfer_redraw=True).to_dict()["transfer_redraw"] is True
 
 
+def test_settings_check_the_ordinal_sigma_and_record_it():
+    assert DegreeTrainSettings(ordinal_sigma=0.5).to_dict()["ordinal_sigma"] == 0.5
+    assert DegreeTrainSettings().ordinal_sigma == 0.0
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ValueError, match="ordinal_sigma"):
+            DegreeTrainSettings(ordinal_sigma=bad)
+
+
 def test_settings_check_the_slab_place_weight_and_record_it():
     assert DegreeTrainSettings(place_weight=1.0).to_dict()["place_weight"] == 1.0
     assert DegreeTrainSettings().place_weight == 0.0

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from rail_detect.degree_training import (adapt_batchnorm, crop_inputs, evaluate_accuracy, fit_degree_model, fit_transfer,
-                                         plot_training_history, predict_labels, stratified_split)
+                                         ordinal_soft_labels, plot_training_history, predict_labels, stratified_split)
 
 TINY = dict(width=8, layers=(1, 1, 1, 1), fc_dims=(32, 16), dropout=0.0)
 
@@ -53,6 +53,49 @@ def test_network_overfits_a_tiny_dataset_with_a_subtle_spectral_class():
     untrained, _ = fit_degree_model(X, y, num_classes=3, val_fraction=0.0, epochs=1, batch_size=32, lr=0.0,
                                     patience=1, model_kwargs=TINY, seed=0, progress=False, num_threads=1)
     assert evaluate_accuracy(untrained, X, y) < 0.6
+
+
+def test_ordinal_soft_labels_follow_the_gaussian_formula():
+    q = ordinal_soft_labels(7, 0.5).double().numpy()
+    k = np.arange(7)
+    for y in range(7):
+        ref = np.exp(-(k - y) ** 2 / (2 * 0.5 ** 2))
+        np.testing.assert_allclose(q[y], ref / ref.sum(), rtol=1e-6)
+    np.testing.assert_allclose(q.sum(1), 1.0, rtol=1e-6)
+    assert q[3, 3] == pytest.approx(0.7866, abs=1e-4) and q[3, 2] == pytest.approx(0.1065, abs=1e-4)
+    # an edge class keeps the mass its missing neighbour would have had
+    assert q[0, 0] > q[3, 3]
+    # a narrow Gaussian is the one-hot label
+    np.testing.assert_allclose(ordinal_soft_labels(5, 0.05).numpy(), np.eye(5), atol=1e-6)
+    for bad in (-0.5, 0.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="ordinal_sigma"):
+            ordinal_soft_labels(5, bad)
+
+
+def test_training_on_soft_ordinal_labels_reads_the_classes_and_cannot_reach_zero_loss():
+    """Cross-entropy against a soft target q is H(q) + KL(q || p) >= H(q): a network fitted on soft
+    labels keeps a training loss above the labels' entropy, where one-hot labels go towards 0,
+    and it still reads every training span's class."""
+    X, y = _spans(11, seed=10, freqs=[0.080, 0.092, 0.104])
+    X, y = X[:32], y[:32]
+    kw = dict(num_classes=3, val_fraction=0.0, epochs=50, batch_size=8, lr=2e-3, patience=50,
+              model_kwargs=TINY, seed=0, progress=False, num_threads=1)
+    sigma = 0.7
+    q = ordinal_soft_labels(3, sigma).double().numpy()
+    entropy = -(q * np.log(q)).sum(1)
+    floor = float(np.mean(entropy[y]))  # the least mean training loss soft labels allow
+    soft, h_soft = fit_degree_model(X, y, ordinal_sigma=sigma, **kw)
+    hard, h_hard = fit_degree_model(X, y, **kw)
+    assert evaluate_accuracy(soft, X, y) == 1.0 and evaluate_accuracy(hard, X, y) == 1.0
+    assert min(h_soft["train_loss"]) >= floor - 0.05 * floor  # batches skip none here: 32 / 8
+    assert min(h_soft["train_loss"]) < floor + 0.25  # and it is fitted close to that floor
+    assert min(h_hard["train_loss"]) < 0.5 * floor
+    with torch.no_grad():
+        p = torch.softmax(soft(torch.as_tensor(X)), 1).numpy()
+    # it keeps the labels' mass on the neighbouring classes (measured 0.680 against q's 0.676)
+    assert abs(p[np.arange(len(y)), y].mean() - q[y, y].mean()) < 0.08
+    with pytest.raises(ValueError, match="ordinal_sigma"):
+        fit_degree_model(X, y, ordinal_sigma=-1.0, **dict(kw, epochs=1))
 
 
 def test_mfmm_transfer_beats_no_transfer_on_an_unlabelled_target_domain():

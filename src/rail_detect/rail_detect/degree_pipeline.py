@@ -99,6 +99,10 @@ class DegreeTrainSettings:
         Stage 2: weight of the auxiliary regression of where each defect starts against the slab
         joints and fasteners (:func:`~rail_detect.degree_data.defect_place_targets`, read from the
         training runs); the model is the classifier alone either way. 0: none.
+    ordinal_sigma : float, default 0.0
+        Stage 2: train on soft ordinal labels of this width in classes
+        (:func:`~rail_detect.degree_training.ordinal_soft_labels`); 0: one-hot labels. Stage 3's
+        source cross-entropy stays one-hot.
     transfer_epochs, transfer_lr : stage-3 schedule
     k_scale : tuple of 3 floats
         Multipliers applied to a method's (k1, k2, k3) (MFMM weights = k_scale).
@@ -143,6 +147,7 @@ class DegreeTrainSettings:
     select_on: str = "val_loss"
     offset_weight: float = 0.0
     place_weight: float = 0.0
+    ordinal_sigma: float = 0.0
     val_fraction: float = 0.2
     transfer_epochs: int = 15
     transfer_lr: float = 5e-4
@@ -170,6 +175,9 @@ class DegreeTrainSettings:
             raise ValueError(f"pseudo_weight must be > 0; got {self.pseudo_weight!r}")
         if not self.place_weight >= 0:
             raise ValueError(f"place_weight must be >= 0 (0: no slab-place target); got {self.place_weight!r}")
+        if not (math.isfinite(self.ordinal_sigma) and self.ordinal_sigma >= 0):
+            raise ValueError(f"ordinal_sigma must be a finite number >= 0 (classes; 0: one-hot labels); "
+                             f"got {self.ordinal_sigma!r}")
 
     def model_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of the network constructors."""
@@ -276,7 +284,7 @@ def train_degree(train: DegreeData, *, architecture: str = "proposed", n_wheelse
         crop_length=train.X.shape[-1] - 2 * train.margin, crop_rms_normalise=train.config.reference_rms_normalise,
         val_fraction=st.val_fraction, epochs=st.epochs, batch_size=st.batch_size, lr=st.lr,
         weight_decay=st.weight_decay, patience=st.patience, select_on=st.select_on, seed=st.seed,
-        offset_weight=st.offset_weight, place_weight=st.place_weight,
+        offset_weight=st.offset_weight, place_weight=st.place_weight, ordinal_sigma=st.ordinal_sigma,
         place_targets=defect_place_targets(train) if st.place_weight > 0 else None,
         checkpoint_dir=checkpoint_dir, resume=resume,
         progress=progress, device=device, num_threads=st.num_threads)

@@ -269,6 +269,7 @@ def fit_degree_model(
     offset_weight: float = 0.0,
     place_targets: Any | None = None,
     place_weight: float = 0.0,
+    ordinal_sigma: float = 0.0,
     resume: bool = False,
 ) -> tuple[nn.Module, dict[str, Any]]:
     """Train a stage-2 degree network.
@@ -334,6 +335,11 @@ def fit_degree_model(
         linear head on the adaptation features (needs ``model.head.fc3``). Like the start-shift head
         it is used only in training; ``history["val_place_mae"]`` gives its mean absolute error on
         the validation samples.
+    ordinal_sigma : float, default 0.0
+        Train on soft ordinal labels (:func:`ordinal_soft_labels`, SORD): the cross-entropy of each
+        training sample is taken against a Gaussian over the class indices centred on its label, of
+        this standard deviation in classes, instead of the one-hot label. 0: the plain
+        cross-entropy. The validation loss that picks the epoch stays the plain cross-entropy.
     resume : bool, default False
         Go on from ``checkpoint_dir/last.pt`` when it is there: weights, optimizer, learning-rate
         schedule, random streams, best epoch and patience count, so that a run cut off (or
@@ -358,6 +364,7 @@ def fit_degree_model(
         raise ValueError("epochs, batch_size and patience must be >= 1")
     if select_on not in ("val_loss", "val_accuracy"):
         raise ValueError(f"select_on must be 'val_loss' or 'val_accuracy'; got {select_on!r}")
+    soft = ordinal_soft_labels(num_classes, ordinal_sigma) if ordinal_sigma else None
     if resume and checkpoint_dir is None:
         raise ValueError("resume needs checkpoint_dir (where last.pt is)")
     full = Xt.shape[-1]
@@ -376,6 +383,8 @@ def fit_degree_model(
         if place.ndim != 2 or place.shape[0] != n or not bool(torch.isfinite(place).all()):
             raise ValueError(f"place_targets must be finite, of shape ({n}, k); got {tuple(place.shape)}")
     dev = resolve_device(device)
+    if soft is not None:
+        soft = soft.to(dev)
     train_idx, val_idx = stratified_split(ya, val_fraction, seed)
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
     if ckpt is not None:
@@ -460,12 +469,13 @@ def fit_degree_model(
                     offsets = rng.integers(0, spare + 1, len(bi))
                     xb = crop_inputs(xb, offsets, crop, crop_rms_normalise)
                 xb = xb.to(dev)
+                target = yb if soft is None else soft[yb]
                 if offset_head is None and place_head is None:
                     logits = model(xb)
-                    loss = F.cross_entropy(logits, yb)
+                    loss = F.cross_entropy(logits, target)
                 else:
                     feats, logits = _features_and_logits(model, xb)
-                    loss = F.cross_entropy(logits, yb)
+                    loss = F.cross_entropy(logits, target)
                     if offset_head is not None:
                         shift = torch.as_tensor(_offset_target(offsets, spare), dtype=feats.dtype, device=dev)
                         loss = loss + offset_weight * F.smooth_l1_loss(offset_head(feats).squeeze(1), shift, beta=0.1)
@@ -537,6 +547,23 @@ def fit_degree_model(
     history.update(best_epoch=best_epoch, stopped_early=stopped_early, device=str(dev),
                    train_indices=train_idx.tolist(), val_indices=val_idx.tolist())
     return model, history
+
+
+def ordinal_soft_labels(num_classes: int, sigma: float) -> Tensor:
+    """Soft ordinal labels (SORD, Diaz & Marathe, CVPR 2019), shape (num_classes, num_classes).
+
+    Row ``y`` is the target distribution of label ``y``: ``q_k = exp(-(k - y)^2 / (2 sigma^2))``,
+    normalised to sum 1, so a neighbouring degree class costs less than a distant one. ``sigma`` is
+    in classes (0.5: the true class keeps 0.78 of the mass, each neighbour 0.106).
+    """
+    if num_classes is None or int(num_classes) < 1:
+        raise ValueError(f"num_classes must be >= 1 for ordinal soft labels; got {num_classes!r}")
+    if not (isinstance(sigma, (int, float)) and math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"ordinal_sigma must be a finite number > 0 (classes), or 0 for one-hot labels; "
+                         f"got {sigma!r}")
+    k = torch.arange(int(num_classes), dtype=torch.float64)
+    q = torch.exp(-(k[None, :] - k[:, None]) ** 2 / (2.0 * float(sigma) ** 2))
+    return (q / q.sum(1, keepdim=True)).float()
 
 
 def _offset_target(offsets: np.ndarray, spare: int) -> np.ndarray:

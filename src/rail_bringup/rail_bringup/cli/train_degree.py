@@ -80,6 +80,9 @@ def _train_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--place-weight", type=float, default=0.0,
                    help="stage 2: weight of an auxiliary target, where each defect starts against the slab "
                         "joints and fasteners (from the runs' defect.start_m; used only in training; default 0: none)")
+    p.add_argument("--ordinal-sigma", type=float, default=0.0,
+                   help="stage 2: train on soft ordinal labels, a Gaussian over the degree classes of this "
+                        "width in classes centred on each label (e.g. 0.5; default 0: one-hot labels)")
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--lr", type=float, default=2e-3, help="learning rate (stage 3: --lr / 4)")
     p.add_argument("--dropout", type=float, default=0.2)
@@ -182,7 +185,7 @@ def _settings(args: argparse.Namespace, **extra: Any) -> Any:
                                transfer_lr=args.lr / 4, dropout=args.dropout,
                                feature_activation=args.feature_activation, head_positions=args.head_positions,
                                select_on=args.select_on, offset_weight=args.offset_weight,
-                               place_weight=args.place_weight,
+                               place_weight=args.place_weight, ordinal_sigma=args.ordinal_sigma,
                                ensemble=args.ensemble, jobs=args.jobs,
                                transfer_epochs=args.transfer_epochs, **extra)
 
