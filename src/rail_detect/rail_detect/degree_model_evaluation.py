@@ -31,7 +31,7 @@ from .degree_classes import degree_classes
 from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, runs_of
 from .degree_estimator import DegreeEstimator, DegreeModel, shift_samples
 from .degree_pipeline import classification_metrics
-from .degree_report import DEFECT_TITLES, PAPER, _get, _pct, confusion_errors, plot_confusion
+from .degree_report import DEFECT_TITLES, PAPER, confusion_errors, format_percent, nested_get, plot_confusion
 
 __all__ = ["evaluate_degree_models", "shift_averaged_labels", "source_model_of", "write_degree_model_report"]
 
@@ -216,7 +216,7 @@ def _paper_section(results: Mapping[str, Any]) -> list[str]:
         return []
 
     def cell(ours: Any, paper: Any) -> str:
-        return f"{_pct(ours)} ({_pct(paper, ours=False)})"
+        return f"{format_percent(ours)} ({format_percent(paper, ours=False)})"
 
     jit = results.get("start_jitter_m")
     lines = ["", "## Beside seed 000: Tables 11 and 14, Fig. 14", "",
@@ -231,7 +231,7 @@ def _paper_section(results: Mapping[str, Any]) -> list[str]:
                   "| micro recall |", "|---|---|---|---|---|---|---|---|---|"]
         for name, r in stage2:
             paper = {**PAPER["fig14"].get(r["defect"], {})}
-            paper["accuracy"] = _get(PAPER, "table11", r["defect"], r["vehicle"], "4 wheelsets")
+            paper["accuracy"] = nested_get(PAPER, "table11", r["defect"], r["vehicle"], "4 wheelsets")
             lines.append(f"| `{name}` | {DEFECT_TITLES[r['defect']]} | {r['vehicle']} | {r['n']} | "
                          + " | ".join(cell(r.get(k), paper.get(k)) for k in keys) + " |")
     if stage3:
@@ -246,8 +246,8 @@ def _paper_section(results: Mapping[str, Any]) -> list[str]:
             src = (f"`{none['model']}` (by {none['matched_by']})" if none
                    else f"none: {r.get('not_transfer_skipped', '-')}")
             lines.append(f"| `{name}` | {DEFECT_TITLES[r['defect']]} | {key} | {r['n']} | "
-                         f"{cell(none.get('accuracy'), _get(PAPER, 'table14', r['defect'], key, 'none'))} | "
-                         f"{cell(r['accuracy'], _get(PAPER, 'table14', r['defect'], key, method))} | "
+                         f"{cell(none.get('accuracy'), nested_get(PAPER, 'table14', r['defect'], key, 'none'))} | "
+                         f"{cell(r['accuracy'], nested_get(PAPER, 'table14', r['defect'], key, method))} | "
                          f"{method.upper()} | {src} |")
     return lines
 

@@ -68,7 +68,8 @@ _METHOD_NAMES = {"none": "Not transfer", "mmd": "MMD", "coral": "CORAL", "mom": 
 _ARCH_NAMES = {"cnn": "CNN", "resnet": "ResNet", "rnn": "RNN", "lstm": "LSTM", "proposed": "Proposed"}
 
 
-def _get(d: Mapping[str, Any] | None, *keys: str) -> Any:
+def nested_get(d: Mapping[str, Any] | None, *keys: str) -> Any:
+    """``d[k1][k2]...``, or None where a level is missing or not a mapping (results JSON, PAPER)."""
     for k in keys:
         if not isinstance(d, Mapping) or k not in d:
             return None
@@ -81,7 +82,8 @@ def _dirs(dataset: str) -> str:
     return " + ".join(f"`{d}`" for d in dataset.split(os.pathsep) if d) or "`?`"
 
 
-def _pct(x: Any, ours: bool = True) -> str:
+def format_percent(x: Any, ours: bool = True) -> str:
+    """A table cell: a fraction (ours, 0-1) or a paper figure (already in %) as ``"99.67%"``; None as ``"-"``."""
     if x is None:
         return "-"
     return f"{100.0 * float(x):.2f}%" if ours else f"{float(x):.2f}%"
@@ -179,14 +181,14 @@ def _jittered_section(results: Mapping[str, Any], defects: list[str], vehicles: 
     for d in rows:
         j = (per_defect.get(d, {}).get("span") or {}).get("start_jitter_m")
         off = f"+-{j:g} m" if j else "?"
-        t11 = [_pct(_get(jit, "table11", d, v)) for v in vehicles]
+        t11 = [format_percent(nested_get(jit, "table11", d, v)) for v in vehicles]
         lines.append(f"| {DEFECT_TITLES[d]} | {off} | 4 wheelsets / proposed | " + " | ".join(t11 + ["-"] * len(dirs)) + " |")
         for m, name in _METHOD_NAMES.items():
-            vals = [_get(jit, "table14", d, k, m) for k in dirs]
+            vals = [nested_get(jit, "table14", d, k, m) for k in dirs]
             if all(v is None for v in vals):
                 continue
             lines.append(f"| {DEFECT_TITLES[d]} | {off} | {name} | " + " | ".join(["-"] * len(vehicles)
-                                                                            + [_pct(v) for v in vals]) + " |")
+                                                                            + [format_percent(v) for v in vals]) + " |")
     return lines
 
 
@@ -257,7 +259,7 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
                if any(d in results.get(t, {}) for t in ("table11", "table12", "table13", "table14", "confusion"))]
 
     def cell(ours: Any, paper: Any) -> str:
-        return f"{_pct(ours)} ({_pct(paper, ours=False)})"
+        return f"{format_percent(ours)} ({format_percent(paper, ours=False)})"
 
     lines += ["Chance level (uniform guess): " + ", ".join(
         f"{DEFECT_TITLES[d]} {100 / degree_classes(d).num_classes:.1f}%" for d in defects) + ".", ""]
@@ -268,13 +270,13 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
     for d in defects:
         for key, name in (("svm", "Feature vector / SVM"), ("1 wheelset", "1 wheelset / proposed"),
                           ("4 wheelsets", "4 wheelsets / proposed")):
-            ours = [_get(results, "table11", d, v, key) for v in vehicles]
+            ours = [nested_get(results, "table11", d, v, key) for v in vehicles]
             if all(o is None for o in ours):  # a row this run did not compute
                 continue
             lines.append(f"| {DEFECT_TITLES[d]} | {name} | " + " | ".join(
-                cell(o, _get(PAPER, "table11", d, v, key)) for o, v in zip(ours, vehicles)) + " |")
+                cell(o, nested_get(PAPER, "table11", d, v, key)) for o, v in zip(ours, vehicles)) + " |")
         for v in vehicles:
-            acc = _get(results, "confusion", d, v, "member_accuracy")
+            acc = nested_get(results, "confusion", d, v, "member_accuracy")
             if acc:
                 members.append(f"{DEFECT_TITLES[d]} {v}: " + ", ".join(f"{100 * a:.2f}" for a in acc) + " %")
     if members:
@@ -288,7 +290,7 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
         for d in defects:
             for fs in ("10000", "5000", "2500"):
                 lines.append(f"| {DEFECT_TITLES[d]} | {float(fs) / 1000:g} kHz | " + " | ".join(
-                    cell(_rate_key(_get(results, "table12", d, v), fs), _get(PAPER, "table12", d, v, fs))
+                    cell(_rate_key(nested_get(results, "table12", d, v), fs), nested_get(PAPER, "table12", d, v, fs))
                     for v in vehicles) + " |")
     if "13" in run_tables:
         t13v = setup.get("table13_vehicle", vehicles[0])
@@ -296,16 +298,16 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
                   "| Defect | " + " | ".join(_ARCH_NAMES.values()) + " |", "|---|" + "---|" * len(_ARCH_NAMES)]
         for d in defects:
             lines.append(f"| {DEFECT_TITLES[d]} | " + " | ".join(
-                cell(_get(results, "table13", d, a), _get(PAPER, "table13", d, a)) for a in _ARCH_NAMES) + " |")
+                cell(nested_get(results, "table13", d, a), nested_get(PAPER, "table13", d, a)) for a in _ARCH_NAMES) + " |")
     dirs = [f"{vehicles[0]}->{vehicles[1]}", f"{vehicles[1]}->{vehicles[0]}"] if len(vehicles) > 1 else []
     lines += ["", "## Table 14: transfer to the other vehicle (no target labels)", "",
               "| Defect | Method | " + " | ".join(dirs) + " |", "|---|---|" + "---|" * len(dirs)]
     for d in defects:
         for m, name in _METHOD_NAMES.items():
-            if not any(_get(results, "table14", d, k, m) is not None for k in dirs):
+            if not any(nested_get(results, "table14", d, k, m) is not None for k in dirs):
                 continue  # a method this run left out (or the extra AdaBN row of older results)
             lines.append(f"| {DEFECT_TITLES[d]} | {name} | " + " | ".join(
-                cell(_get(results, "table14", d, k, m), _get(PAPER, "table14", d, k, m)) for k in dirs) + " |")
+                cell(nested_get(results, "table14", d, k, m), nested_get(PAPER, "table14", d, k, m)) for k in dirs) + " |")
     lines += ["", "## Fig. 14: confusion matrices of the 4-wheelset models", "",
               "| Defect | Vehicle | n | accuracy | macro precision | micro precision | macro recall | micro recall "
               "| within 1 class (ours) | mean abs. degree error (ours) |",
@@ -313,16 +315,16 @@ def write_degree_report(results: Mapping[str, Any] | str | Path, out_dir: str | 
     images: list[str] = []
     for d in defects:
         for v in vehicles:
-            met = _get(results, "confusion", d, v)
+            met = nested_get(results, "confusion", d, v)
             if not met:
                 continue
             p = {**PAPER["fig14"][d]}
-            p.setdefault("accuracy", _get(PAPER, "table11", d, v, "4 wheelsets"))
+            p.setdefault("accuracy", nested_get(PAPER, "table11", d, v, "4 wheelsets"))
             within, mae, _ = confusion_errors(met["confusion"], d)
             lines.append(f"| {DEFECT_TITLES[d]} | {v} | {met['n']} | " + " | ".join(
                 cell(met.get(k), p.get(k)) for k in ("accuracy", "macro_precision", "micro_precision",
                                                     "macro_recall", "micro_recall"))
-                + f" | {_pct(within)} | {mae:.3g} {degree_classes(d).unit} |")
+                + f" | {format_percent(within)} | {mae:.3g} {degree_classes(d).unit} |")
             png = plot_confusion(met["confusion"], d, f"{DEFECT_TITLES[d]}, {v}: accuracy "
                                  f"{100 * met['accuracy']:.1f}%", out / f"confusion_{d}_{v}.png")
             images.append(f"![{d} {v}]({png.name})")
