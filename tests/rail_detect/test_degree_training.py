@@ -98,6 +98,27 @@ def test_training_on_soft_ordinal_labels_reads_the_classes_and_cannot_reach_zero
         fit_degree_model(X, y, ordinal_sigma=-1.0, **dict(kw, epochs=1))
 
 
+def test_the_validation_loss_of_soft_ordinal_labels_is_their_cross_entropy():
+    """The epoch picked on the validation loss must be judged by the objective trained: the recorded
+    validation loss is the cross-entropy against the soft labels, which stays above their entropy
+    (the plain cross-entropy of a network fitted to soft labels rises as it learns them, so it would
+    pick the first epochs)."""
+    X, y = _spans(11, seed=10, freqs=[0.080, 0.092, 0.104])
+    sigma = 0.7
+    q = ordinal_soft_labels(3, sigma).double().numpy()
+    model, hist = fit_degree_model(X, y, num_classes=3, val_fraction=0.25, epochs=12, batch_size=8, lr=2e-3,
+                                   patience=12, model_kwargs=TINY, seed=0, progress=False, num_threads=1,
+                                   ordinal_sigma=sigma)
+    val = np.asarray(hist["val_indices"])
+    with torch.no_grad():  # the returned network is the best epoch's
+        logp = torch.log_softmax(model(torch.as_tensor(X[val])), 1).double().numpy()
+    soft_ce = float(np.mean(-(q[y[val]] * logp).sum(1)))
+    plain_ce = float(np.mean(-logp[np.arange(len(val)), y[val]]))
+    best = hist["val_loss"][hist["epoch"].index(hist["best_epoch"])]
+    assert best == pytest.approx(soft_ce, rel=1e-5) and abs(best - plain_ce) > 1e-3
+    floor = float(np.mean(-(q * np.log(q)).sum(1)[y[val]]))
+    assert min(hist["val_loss"]) >= floor - 1e-6
+
 def test_mfmm_transfer_beats_no_transfer_on_an_unlabelled_target_domain():
     amps = [0.4, 0.8, 1.2]  # degree = tone amplitude
     kw = dict(width=8, layers=(0, 0, 0, 0), fc_dims=(32, 16), dropout=0.0)

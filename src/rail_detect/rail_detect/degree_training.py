@@ -128,13 +128,15 @@ def _progress(iterable: Any, enabled: bool, desc: str, leave: bool = True) -> An
 
 
 @torch.no_grad()
-def _evaluate(model: nn.Module, X: Tensor, y: Tensor, device: torch.device, batch_size: int) -> tuple[float, float]:
+def _evaluate(model: nn.Module, X: Tensor, y: Tensor, device: torch.device, batch_size: int,
+              soft: Tensor | None = None) -> tuple[float, float]:
+    """Mean cross-entropy (against ``soft[y]`` when soft labels are given) and accuracy."""
     model.eval()
     loss_sum, correct = 0.0, 0
     for i in range(0, X.shape[0], batch_size):
         xb, yb = X[i:i + batch_size].to(device), y[i:i + batch_size].to(device)
         logits = model(xb)
-        loss_sum += float(F.cross_entropy(logits, yb, reduction="sum"))
+        loss_sum += float(F.cross_entropy(logits, yb if soft is None else soft[yb], reduction="sum"))
         correct += int((logits.argmax(1) == yb).sum())
     return loss_sum / X.shape[0], correct / X.shape[0]
 
@@ -339,7 +341,9 @@ def fit_degree_model(
         Train on soft ordinal labels (:func:`ordinal_soft_labels`, SORD): the cross-entropy of each
         training sample is taken against a Gaussian over the class indices centred on its label, of
         this standard deviation in classes, instead of the one-hot label. 0: the plain
-        cross-entropy. The validation loss that picks the epoch stays the plain cross-entropy.
+        cross-entropy. The validation loss (schedule, and the epoch with ``select_on="val_loss"``)
+        is taken against the same soft labels: the plain cross-entropy of a network fitted to soft
+        labels rises as it learns them, and would pick the first epochs.
     resume : bool, default False
         Go on from ``checkpoint_dir/last.pt`` when it is there: weights, optimizer, learning-rate
         schedule, random streams, best epoch and patience count, so that a run cut off (or
@@ -489,7 +493,7 @@ def fit_degree_model(
                 seen += len(bi)
             train_loss, train_acc = loss_sum / max(seen, 1), correct / max(seen, 1)
             if len(val_idx):
-                val_loss, val_acc = _evaluate(model, Xva, yva, dev, 2 * batch_size)
+                val_loss, val_acc = _evaluate(model, Xva, yva, dev, 2 * batch_size, soft)
                 monitored = val_loss
                 if offset_head is not None:
                     hist.setdefault("val_offset_mae", []).append(
