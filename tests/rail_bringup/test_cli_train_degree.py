@@ -117,6 +117,20 @@ def test_train_stage2_on_soft_ordinal_labels_records_their_width_and_refuses_a_n
     assert isinstance(msg, str) and "ordinal_sigma must be a finite number >= 0" in msg and not bad.exists()
 
 
+def test_train_stage2_on_the_low_passed_residual_records_the_cut_off_and_refuses_one_without_the_residual(
+        pair_dataset, tmp_path):
+    out = tmp_path / "m.pt"
+    rc = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
+                       "--out", str(out), "--measured-minus-reference", "--residual-lowpass", "2", *SPAN, *COMMON])
+    assert rc == 0, rc
+    _, meta = load_torch_model(out, expected_kind="stage2_degree/ca_void")
+    assert meta.extra["span"]["residual_lowpass_m"] == 2.0
+    bad = tmp_path / "bad.pt"
+    msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
+                        "--out", str(bad), "--residual-lowpass", "2", *SPAN, *COMMON])
+    assert isinstance(msg, str) and "residual_lowpass_m needs measured_minus_reference" in msg and not bad.exists()
+
+
 def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its_models(pair_dataset, tmp_path):
     import json
 

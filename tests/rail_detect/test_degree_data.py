@@ -386,3 +386,60 @@ def test_place_targets_name_where_each_void_starts_against_the_slabs_and_fastene
     assert d.dataset.split(os.pathsep) == [str(tiny_dataset), str(second_tiny_dataset)]
     with pytest.raises(ValueError, match="dataset"):
         defect_place_targets(replace(d, dataset=""))
+
+
+def test_residual_lowpass_keeps_long_wavelengths_and_halves_the_one_at_the_cut_off():
+    """Zero-phase 4th-order Butterworth: |H|^2 = 1 / (1 + (k / k_c)^8) for the analog prototype;
+    the digital design is exact at the cut-off (-3 dB each way, 1/2 in amplitude forward and back)."""
+    from rail_detect.degree_data import lowpass_residual
+
+    dx, cut = 0.02, 4.0
+    s = dx * np.arange(3000)  # 60 m of track
+    long_, at_cut, short = (np.sin(2 * np.pi * s / 10.0), np.cos(2 * np.pi * s / cut), np.sin(2 * np.pi * s / 0.5))
+    y = lowpass_residual(np.stack([long_ + short, at_cut]), dx, cut)
+    inner = slice(750, 2250)  # 15 m from each end: the end transients have died out
+    h2_long = 1.0 / (1.0 + (cut / 10.0) ** 8)
+    np.testing.assert_allclose(y[0, inner], h2_long * long_[inner], atol=2e-3)
+    np.testing.assert_allclose(y[1, inner], 0.5 * at_cut[inner], atol=2e-3)
+    assert y.dtype == np.float32
+    # white noise keeps the share of its power under |H|^4: (2 dx / cut) * int_0^inf dx / (1 + x^8)^2,
+    # and int_0^inf dx / (1 + x^n)^2 = (n - 1) / n * pi / (n sin(pi / n))
+    noise = np.random.default_rng(2).normal(size=(8, 20000))
+    share = float(np.mean(lowpass_residual(noise, dx, cut) ** 2) / np.mean(noise ** 2))
+    assert share == pytest.approx(2 * dx / cut * 7 / 8 * np.pi / (8 * np.sin(np.pi / 8)), rel=0.03)
+    with pytest.raises(ValueError, match="wavelength_m must exceed twice spacing_m"):
+        lowpass_residual(long_, dx, 0.04)
+
+
+def test_residual_lowpass_filters_measured_minus_reference_only():
+    from rail_detect.degree_data import lowpass_residual, transform_input
+
+    x = np.random.default_rng(1).normal(size=(2, 4, 5, 256)).astype(np.float32)
+    cfg = DegreeSpanConfig(span_length_m=8.0, samples=256, measured_minus_reference=True, residual_lowpass_m=2.0)
+    y = transform_input(x, cfg)
+    np.testing.assert_array_equal(y[:, :, :3], x[:, :, :3])  # wavelength and reference untouched
+    np.testing.assert_allclose(y[:, :, 3:5], lowpass_residual(x[:, :, 3:5] - x[:, :, 1:3], 8.0 / 256, 2.0),
+                               rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(transform_input(x[1], cfg), y[1], rtol=1e-5, atol=1e-6)  # one input = a stack row
+    # side channels: the measured-minus-reference half difference (channel 6) is filtered too
+    s = np.concatenate([x, x[:, :, 1:2], x[:, :, 3:4]], axis=2)
+    ys = transform_input(s, cfg)
+    np.testing.assert_allclose(ys[:, :, :5], y, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(ys[:, :, 5], x[:, :, 1])
+    np.testing.assert_allclose(ys[:, :, 6], y[:, :, 3], rtol=1e-5, atol=1e-6)
+
+
+def test_residual_lowpass_is_validated_with_the_field_named_and_recorded_only_when_set():
+    ok = DegreeSpanConfig(span_length_m=8.0, samples=256, measured_minus_reference=True, start_jitter_m=0.5,
+                          residual_lowpass_m=4.0)
+    assert ok.to_dict()["residual_lowpass_m"] == 4.0 and DegreeSpanConfig(**ok.to_dict()) == ok
+    assert ok.with_margin().residual_lowpass_m == 4.0
+    assert "residual_lowpass_m" not in DegreeSpanConfig().to_dict()  # older model files stay as they were
+    for bad in (0.0625, 0.01, 8.5, float("nan"), -1.0):
+        with pytest.raises(ValueError, match=r"residual_lowpass_m must be None or a wavelength in \(0.0625, 8\] m"):
+            DegreeSpanConfig(span_length_m=8.0, samples=256, measured_minus_reference=True, residual_lowpass_m=bad)
+    with pytest.raises(ValueError, match="residual_lowpass_m needs measured_minus_reference"):
+        DegreeSpanConfig(span_length_m=8.0, samples=256, residual_lowpass_m=4.0)
+    with pytest.raises(ValueError, match="residual_lowpass_m needs measured_minus_reference and alignment 'space'"):
+        DegreeSpanConfig(span_length_m=8.0, samples=256, measured_minus_reference=True, alignment="time",
+                         residual_lowpass_m=4.0)

@@ -223,12 +223,12 @@ def test_a_gain_normalised_corrugation_model_carries_its_gain_and_streams_its_tr
             reference_speed_mps=twin.speed_mps)
 
 
-def _jitter_model(dataset, out_dir, seed: int):
+def _jitter_model(dataset, out_dir, seed: int, **span_options):
     """(data, model) of a CA model trained-shaped for a start uncertain by 0.5 m, saved in ``out_dir``."""
     from dataclasses import replace
 
     span = replace(SPAN, span_before_m=1.5, start_jitter_m=0.5, measured_minus_reference=True,
-                   reference_rms_normalise=True)
+                   **{"reference_rms_normalise": True, **span_options})
     d = build_degree_data(dataset, "ca_void", span, progress=False)
     st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
     torch.manual_seed(seed)
@@ -272,6 +272,33 @@ def test_a_model_trained_for_an_uncertain_start_reads_its_training_input_from_th
     ahead = next(k for k, b in enumerate(blocks) if b.mileage_m > lo + 0.1)
     with pytest.raises(ValueError, match="blocks cover"):
         est.input_of("ca_void", start, blocks[ahead:], _reference(twin, lo, hi - lo), reference_speed_mps=twin.speed_mps)
+
+
+def test_a_model_on_the_low_passed_residual_reads_its_training_input_from_the_stream(tiny_dataset, tmp_path):
+    """``residual_lowpass_m`` filters the residual of the whole build, margins included, before the
+    crop: the stream path filters the same build, so it reads the training input, and not the
+    residual unfiltered or filtered after the cut."""
+    from rail_detect.degree_data import lowpass_residual
+
+    d, m2 = _jitter_model(tiny_dataset, tmp_path, 0, reference_rms_normalise=False, residual_lowpass_m=2.0)
+    assert read_metadata(tmp_path / "stage2_ca_void_CRH3.pt").extra["span"]["residual_lowpass_m"] == 2.0
+    est = DegreeEstimator.from_directory(tmp_path)
+    run, spec, twin = _ca_run(tiny_dataset)
+    start = spec.defect["start_m"]
+    lo, hi = est.span_of("ca_void", start, "CRH3")
+    x, _, _, _ = est.input_of("ca_void", start, _blocks(run, 250, "CRH3"), _reference(twin, lo, hi - lo),
+                              reference_speed_mps=twin.speed_mps)
+    j = int(np.flatnonzero(d.run_id == spec.run_id)[0])
+    trained = d.centred().X[j]
+    np.testing.assert_allclose(x, trained, rtol=0, atol=1e-5 * float(np.abs(trained).max()))
+    plain = build_degree_data(tiny_dataset, "ca_void", replace(d.config, residual_lowpass_m=None),
+                              progress=False)
+    unfiltered = plain.centred().X[j]
+    np.testing.assert_allclose(x[:, :3], unfiltered[:, :3], rtol=0, atol=1e-5 * float(np.abs(trained).max()))
+    scale = float(np.abs(trained[:, 3:]).max())
+    assert float(np.abs(x[:, 3:] - unfiltered[:, 3:]).max()) > 0.5 * scale  # (measured: 2.2)
+    after_cut = lowpass_residual(unfiltered[:, 3:], d.config.span_length_m / d.config.samples, 2.0)
+    assert float(np.abs(x[:, 3:] - after_cut).max()) > 0.02 * scale  # (measured: 0.08)
 
 
 def test_start_shift_averaging_reads_the_training_crops_at_the_shifted_starts(tiny_dataset, tmp_path):

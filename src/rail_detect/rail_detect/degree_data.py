@@ -72,6 +72,7 @@ __all__ = [
     "decimate_record",
     "estimate_wavelength_m",
     "transform_input",
+    "lowpass_residual",
     "gain_scale",
     "GAIN_DEPTH_UNIT_M",
     "run_degree_input",
@@ -152,6 +153,15 @@ class DegreeSpanConfig:
         (:data:`rail_detect.degree_input.SIDE_DEGREE_CHANNELS`): a group of loose fasteners on
         one rail shows in it at full strength. Needs datasets with ``axle_box_sides``; the
         measured-minus-reference, gain and RMS options act on these channels as on the others.
+    residual_lowpass_m : float or None
+        If set (m), the measured-minus-reference channels keep only wavelengths longer than this:
+        a zero-phase 4th-order Butterworth low-pass along the track (:func:`lowpass_residual`),
+        applied to the whole input with its margins before any crop. The part of a CA void's
+        response that the static wheel loads drive (the extra deflection over the unsupported
+        length) is the same on every track realisation; the part the irregularity drives is not, and
+        lies at shorter wavelengths ("CA voids: the quasi-static response" in
+        models/README_degree.md). Needs ``measured_minus_reference`` and space alignment;
+        ``2 * span_length_m / samples < residual_lowpass_m <= span_length_m``.
     """
 
     span_length_m: float = 12.0
@@ -168,6 +178,7 @@ class DegreeSpanConfig:
     gain_normalise: bool = False
     start_jitter_m: float = 0.0
     side_channels: bool = False
+    residual_lowpass_m: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.start_jitter_m) and 0 <= self.start_jitter_m <= 0.5 * self.span_length_m):
@@ -189,13 +200,25 @@ class DegreeSpanConfig:
             raise ValueError(f"log_amplitude_mps2 must be > 0 m/s^2 or None; got {self.log_amplitude_mps2!r}")
         if not 0 <= self.noise_percent <= 50:
             raise ValueError(f"noise_percent must be in [0, 50]; got {self.noise_percent!r}")
+        if self.residual_lowpass_m is not None:
+            lo = 2.0 * self.span_length_m / self.samples
+            lam = self.residual_lowpass_m
+            if not (isinstance(lam, (int, float)) and math.isfinite(lam) and lo < lam <= self.span_length_m):
+                raise ValueError(f"residual_lowpass_m must be None or a wavelength in ({lo:.4g}, "
+                                 f"{self.span_length_m:g}] m (twice the sample spacing to the span length); "
+                                 f"got {lam!r}")
+            if not self.measured_minus_reference or self.alignment != "space":
+                raise ValueError("residual_lowpass_m needs measured_minus_reference and alignment 'space' "
+                                 "(it filters the residual along the track)")
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON form (model metadata ``extra``); ``side_channels`` only when set, so the
-        metadata of models without them stays as it was."""
+        """JSON form (model metadata ``extra``); ``side_channels`` and ``residual_lowpass_m`` only
+        when set, so the metadata of models without them stays as it was."""
         d = asdict(self)
         if not self.side_channels:
             del d["side_channels"]
+        if self.residual_lowpass_m is None:
+            del d["residual_lowpass_m"]
         return d
 
     @property
@@ -403,6 +426,10 @@ def transform_input(x: np.ndarray, config: DegreeSpanConfig, *, gain: Any = None
         y[..., 3:5, :] -= y[..., 1:3, :]
         if y.shape[-2] == 7:
             y[..., 6, :] -= y[..., 5, :]
+    if config.residual_lowpass_m is not None:
+        residual = [3, 4, 6] if y.shape[-2] == 7 else [3, 4]
+        y[..., residual, :] = lowpass_residual(y[..., residual, :], config.span_length_m / config.samples,
+                                               config.residual_lowpass_m)
     if config.gain_normalise:
         if gain is None or speed_mps is None or wavelength_m is None:
             raise ValueError("gain_normalise: gain, speed_mps and wavelength_m are required")
@@ -416,6 +443,19 @@ def transform_input(x: np.ndarray, config: DegreeSpanConfig, *, gain: Any = None
         a = y[..., 1:, :]
         y[..., 1:, :] = np.sign(a) * np.log1p(np.abs(a) / config.log_amplitude_mps2)
     return y
+
+
+def lowpass_residual(x: np.ndarray, spacing_m: float, wavelength_m: float) -> np.ndarray:
+    """Zero-phase low-pass of ``x (..., n)`` sampled every ``spacing_m`` along the track, keeping
+    wavelengths longer than ``wavelength_m`` (m): a 4th-order Butterworth run forward and back
+    (``scipy.signal.sosfiltfilt``, odd extension at the ends), so -6 dB at the cut-off. float32 out."""
+    from scipy.signal import butter, sosfiltfilt
+
+    wn = 2.0 * spacing_m / wavelength_m  # the cut-off over the Nyquist wavenumber 1 / (2 spacing)
+    if not 0 < wn < 1:
+        raise ValueError(f"wavelength_m must exceed twice spacing_m ({2 * spacing_m:.4g} m); got {wavelength_m!r}")
+    sos = butter(4, wn, "low", output="sos")
+    return sosfiltfilt(sos, np.asarray(x, dtype=np.float64), axis=-1).astype(np.float32)
 
 
 def span_start_m(defect: dict[str, Any], config: DegreeSpanConfig) -> float:

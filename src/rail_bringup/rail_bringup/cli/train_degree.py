@@ -61,6 +61,9 @@ def _span_args(p: argparse.ArgumentParser) -> None:
                    help="add the half difference of the left and right axle boxes' vertical accelerations "
                         "(reference and measured) as two more channels per wheelset; needs data generated "
                         "with axle_box_sides: true")
+    p.add_argument("--residual-lowpass", type=float, default=None, metavar="M",
+                   help="with --measured-minus-reference: keep only wavelengths longer than M m in the residual "
+                        "channels (zero-phase 4th-order Butterworth along the track; default: off)")
 
 
 def _train_args(p: argparse.ArgumentParser) -> None:
@@ -245,7 +248,7 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
                                 log_amplitude_mps2=args.log_amplitude,
                                 reference_rms_normalise=args.reference_rms_normalise,
                                 gain_normalise=args.gain_normalise, wavelength_method=args.wavelength_method,
-                                side_channels=args.side_channels)
+                                side_channels=args.side_channels, residual_lowpass_m=args.residual_lowpass)
         vehicle = args.vehicle or _vehicles_of(args.data)[0]
         data = build_degree_data(args.data, args.defect, span, vehicles=[vehicle], workers=args.workers,
                                  progress=not args.no_progress,
