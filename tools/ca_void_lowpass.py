@@ -1,0 +1,117 @@
+#!/usr/bin/env python
+"""Which band of a CA void's measured-minus-reference response is the same on another track?
+
+    python tools/ca_void_lowpass.py [--vehicle CRH2] [--noise-percent 2] [--cutoffs 2 4 8] [--workers 2]
+                                    [--template-speed-kmh 305]
+
+For one vehicle at 300 km/h it simulates a void of each of the 20 class lengths starting at 10 places
+0.65 m apart over one slab pitch, on three track realisations (irregularity seeds 101, 202, 303), and
+builds each stage-2 input as the training data do (the shipped CA span: measured minus the healthy
+twin, 2.5 m margins; with ``--noise-percent`` > 0 each run and twin get their own noise seed). Each
+void of one realisation is then read as the length of its nearest input among the other two
+realisations (all 400 of them; squared distance over the span of all wheelsets, without and with
+shifts within the +-2.5 m margins, :func:`rail_detect.ca_void_separability.shift_distances`). It does
+this for the residual as the models read it and low-passed along the track at each cut-off wavelength
+(:func:`rail_detect.degree_data.lowpass_residual`), and prints exact / within-one shares. With
+``--template-speed-kmh`` the other two realisations are simulated at that speed instead.
+README_degree, "CA voids: the quasi-static response", has the readings (3 min on 2 cores, 5 with noise).
+"""
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+
+import numpy as np
+
+SEEDS = (101, 202, 303)
+
+
+def _one(args: tuple) -> np.ndarray:
+    from rail_sim.dataset.runner import simulate_run
+
+    from rail_detect.ca_void_separability import DEFECT_CHANNELS, _run_specs
+    from rail_detect.degree_data import run_degree_input
+
+    cfg, span, seed, start, length, noise_seed = args
+    spec = replace(_run_specs(cfg, seed, start, length), noise_seed=noise_seed)
+    twin = replace(_run_specs(cfg, seed), noise_seed=noise_seed)
+    x, _, _ = run_degree_input(spec, simulate_run(spec), simulate_run(twin), twin, span.with_margin())
+    return x[:, list(DEFECT_CHANNELS)].astype(np.float64)
+
+
+def simulate(vehicle: str, noise_percent: float, workers: int, speed_kmh: float = 300.0) -> tuple[np.ndarray, object]:
+    """Inputs ``(3, 10, 20, n_wheelsets, 2, n)`` (realisation, start, length) and the span used."""
+    from tqdm import tqdm
+
+    from rail_detect.ca_void_separability import SeparabilityConfig, _span_config
+
+    cfg = SeparabilityConfig(vehicle=vehicle, speed_kmh=float(speed_kmh), n_starts=10, start_step_m=0.65)
+    span = replace(_span_config(None, vehicle), noise_percent=float(noise_percent))
+    starts, lengths = cfg.starts(), cfg.lengths()
+    jobs = [(cfg, span, seed, float(s), float(L), 1000 * r + 20 * i + j) for r, seed in enumerate(SEEDS)
+            for i, s in enumerate(starts) for j, L in enumerate(lengths)]
+    with ProcessPoolExecutor(workers) as ex:
+        xs = list(tqdm(ex.map(_one, jobs, chunksize=4), total=len(jobs), desc=f"{vehicle} voids"))
+    x = np.stack(xs)
+    return x.reshape(len(SEEDS), len(starts), len(lengths), *x.shape[1:]), span
+
+
+def read_across_realisations(x: np.ndarray, margin: int, samples: int, shifted: bool,
+                             templates_from: np.ndarray | None = None) -> tuple[float, float]:
+    """Exact and within-one shares of the nearest-input reading of each realisation of ``x`` by the
+    others (of ``templates_from``, same shape, e.g. another speed; default ``x``)."""
+    from rail_detect.ca_void_separability import shift_distances
+
+    r_, s_, l_ = x.shape[:3]
+    t_all = x if templates_from is None else templates_from
+    exact = within = 0
+    for r in range(r_):
+        templates = np.delete(t_all, r, axis=0).reshape(-1, *x.shape[3:])
+        t_len = np.tile(np.arange(l_), (r_ - 1) * s_)
+        for s in range(s_):
+            for length in range(l_):
+                q = x[r, s, length]
+                if shifted:
+                    d2, _ = shift_distances(q, templates, margin, samples)
+                else:
+                    sl = slice(margin, margin + samples)
+                    d2 = ((templates[..., sl] - q[..., sl]) ** 2).sum(axis=(1, 2, 3))
+                read = t_len[int(np.argmin(d2))]
+                exact += int(read == length)
+                within += int(abs(read - length) <= 1)
+    n = r_ * s_ * l_
+    return exact / n, within / n
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rail_detect.degree_data import lowpass_residual
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--vehicle", default="CRH2")
+    p.add_argument("--noise-percent", type=float, default=0.0)
+    p.add_argument("--cutoffs", type=float, nargs="+", default=[2.0, 4.0, 8.0], help="cut-off wavelengths, m")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--template-speed-kmh", type=float, default=None,
+                   help="read the 300 km/h voids against the other realisations simulated at this speed")
+    a = p.parse_args(argv)
+    x, span = simulate(a.vehicle, a.noise_percent, a.workers)
+    other = None
+    if a.template_speed_kmh is not None:
+        other, _ = simulate(a.vehicle, a.noise_percent, a.workers, a.template_speed_kmh)
+    margin, samples = span.margin_samples, span.samples
+    dx = span.span_length_m / span.samples
+    def low(z: np.ndarray | None, c: float) -> np.ndarray | None:
+        return None if z is None else lowpass_residual(z, dx, c).astype(np.float64)
+
+    reps = [("residual", x, other)] + [(f"low-passed at {c:g} m", low(x, c), low(other, c)) for c in a.cutoffs]
+    for name, z, t in reps:
+        for shifted in (False, True):
+            e, w = read_across_realisations(z, margin, samples, shifted, t)
+            print(f"{a.vehicle} {a.noise_percent:g} % noise, {name:22s} {'shifts +-2.5 m' if shifted else 'no shift':14s} "
+                  f"exact {100 * e:5.1f} %, within one {100 * w:5.1f} %", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
