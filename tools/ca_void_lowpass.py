@@ -3,6 +3,7 @@
 
     python tools/ca_void_lowpass.py [--vehicle CRH2] [--noise-percent 2] [--cutoffs 2 4 8] [--workers 2]
                                     [--template-speed-kmh 305]
+    python tools/ca_void_lowpass.py --training-runs data/degree_ca_anywhere [--vehicle CRH2] [--cutoffs 4]
 
 For one vehicle at 300 km/h it simulates a void of each of the 20 class lengths starting at 10 places
 0.65 m apart over one slab pitch, on three track realisations (irregularity seeds 101, 202, 303), and
@@ -14,6 +15,10 @@ shifts within the +-2.5 m margins, :func:`rail_detect.ca_void_separability.shift
 this for the residual as the models read it and low-passed along the track at each cut-off wavelength
 (:func:`rail_detect.degree_data.lowpass_residual`), and prints exact / within-one shares. With
 ``--template-speed-kmh`` the other two realisations are simulated at that speed instead.
+
+With ``--training-runs DIR`` nothing is simulated: every held-out run of the dataset (275 / 325 km/h,
+exact start) is read as the degree of its nearest training input (the shipped CA span with its 2 %
+noise), for the residual and low-passed at each cut-off.
 README_degree, "CA voids: the quasi-static response", has the readings (3 min on 2 cores, 5 with noise).
 """
 from __future__ import annotations
@@ -84,6 +89,34 @@ def read_across_realisations(x: np.ndarray, margin: int, samples: int, shifted: 
     return exact / n, within / n
 
 
+def read_training_runs(data_dir: str, vehicle: str, cutoffs: list[float], workers: int) -> None:
+    """Print the nearest-training-input reading of the held-out runs of ``data_dir``."""
+    from rail_detect.ca_void_separability import shift_distances
+    from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split
+
+    base = DegreeSpanConfig(span_length_m=13.0, samples=555, span_before_m=3.4, start_jitter_m=2.5,
+                            noise_percent=2.0, measured_minus_reference=True, wavelength_method="spectral_peak")
+    for name, span in [("residual", base)] + [(f"low-passed at {c:g} m", replace(base, residual_lowpass_m=c))
+                                             for c in cutoffs]:
+        d = build_degree_data(data_dir, "ca_void", span, vehicles=[vehicle], workers=workers, progress=False)
+        tr, te = held_out_split(d, [275.0, 325.0])
+        m, n = d.margin, span.samples
+        templates, t_y = d.X[tr][:, :, 3:5].astype(np.float64), d.y[tr]
+        queries, q_y = d.X[te][:, :, 3:5].astype(np.float64), d.y[te]
+        for shifted in (False, True):
+            read = []
+            for q in queries:
+                if shifted:
+                    d2, _ = shift_distances(q, templates, m, n)
+                else:
+                    d2 = ((templates[..., m:m + n] - q[..., m:m + n]) ** 2).sum(axis=(1, 2, 3))
+                read.append(t_y[int(np.argmin(d2))])
+            r = np.asarray(read)
+            print(f"{vehicle} held-out runs, {name:22s} {'shifts +-2.5 m' if shifted else 'no shift':14s} "
+                  f"exact {100 * np.mean(r == q_y):5.2f} %, within one {100 * np.mean(abs(r - q_y) <= 1):5.2f} % "
+                  f"(of {len(q_y)}; {len(t_y)} training inputs)", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     from rail_detect.degree_data import lowpass_residual
 
@@ -94,7 +127,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--template-speed-kmh", type=float, default=None,
                    help="read the 300 km/h voids against the other realisations simulated at this speed")
+    p.add_argument("--training-runs", default=None, metavar="DIR",
+                   help="read the held-out runs of this CA dataset against its training runs instead")
     a = p.parse_args(argv)
+    if a.training_runs:
+        read_training_runs(a.training_runs, a.vehicle, a.cutoffs, a.workers)
+        return 0
     x, span = simulate(a.vehicle, a.noise_percent, a.workers)
     other = None
     if a.template_speed_kmh is not None:
