@@ -4,6 +4,7 @@
     python tools/ca_void_lowpass.py [--vehicle CRH2] [--noise-percent 2] [--cutoffs 2 4 8] [--workers 2]
                                     [--template-speed-kmh 305]
     python tools/ca_void_lowpass.py --training-runs data/degree_ca_anywhere [--vehicle CRH2] [--cutoffs 4]
+    python tools/ca_void_lowpass.py --train-arm A|L --warm MODEL [--vehicle CRH2] [--epochs 100] [--cutoffs 4]
 
 For one vehicle at 300 km/h it simulates a void of each of the 20 class lengths starting at 10 places
 0.65 m apart over one slab pitch, on three track realisations (irregularity seeds 101, 202, 303), and
@@ -19,6 +20,13 @@ this for the residual as the models read it and low-passed along the track at ea
 With ``--training-runs DIR`` nothing is simulated: every held-out run of the dataset (275 / 325 km/h,
 exact start) is read as the degree of its nearest training input (the shipped CA span with its 2 %
 noise), for the residual and low-passed at each cut-off.
+
+With ``--train-arm`` one network is trained on ``data/degree_ca_anywhere`` from member 0 of the stage-2
+CA model ``--warm`` (lr 0.0005, patience 40, as the warm starts of the shipped recipe): arm A reads the
+5 channels, arm L also the residual low-passed at the first cut-off, as two more channels per wheelset
+whose stem weights start at zero (so L starts as that member; their input scale is the residual's).
+It prints one JSON line: exact and within-one readings of the 160 held-out runs at exact and drawn
+starts.
 README_degree, "CA voids: the quasi-static response", has the readings (3 min on 2 cores, 5 with noise).
 """
 from __future__ import annotations
@@ -117,6 +125,42 @@ def read_training_runs(data_dir: str, vehicle: str, cutoffs: list[float], worker
                   f"(of {len(q_y)}; {len(t_y)} training inputs)", flush=True)
 
 
+def train_arm(arm: str, warm: str, vehicle: str, cutoff_m: float, epochs: int, workers: int) -> dict:
+    """Train arm A or L from member 0 of ``warm`` and read the held-out runs (see the module notes)."""
+    import json
+
+    import torch
+    from ca_void_place import CA_SPAN, _split, _widened
+
+    from rail_detect.degree_data import DegreeSpanConfig, build_degree_data
+    from rail_detect.degree_pipeline import classification_metrics
+    from rail_detect.degree_training import fit_degree_model, predict_labels
+
+    span = DegreeSpanConfig(**CA_SPAN)
+    d = build_degree_data("data/degree_ca_anywhere", "ca_void", span, vehicles=[vehicle], workers=workers,
+                          progress=False)
+    if arm == "L":
+        low = lowpass_residual(d.X[:, :, 3:5], span.span_length_m / span.samples, cutoff_m)
+        d = replace(d, X=np.concatenate([d.X, low], axis=2))
+    train, test = _split(d)
+    net = _widened(warm, train.X.shape[2])
+    if arm == "L":
+        with torch.no_grad():
+            net.input_scale[5:7] = net.input_scale[3:5]
+    model, hist = fit_degree_model(train.X, train.y, model=net, lr=5e-4, patience=40, num_classes=20,
+                                   crop_length=span.samples, val_fraction=0.2, epochs=epochs, batch_size=8,
+                                   select_on="val_accuracy", seed=0, progress=False, num_threads=1)
+    out = {"arm": arm, "warm": warm, "vehicle": vehicle, "cutoff_m": cutoff_m if arm == "L" else None,
+           "channels": int(train.X.shape[2]), "best_epoch": hist["best_epoch"], "val_acc_best": max(hist["val_acc"])}
+    for name, x in (("heldout_exact", test.centred().X), ("heldout_drawn", test.crops(test.start_offsets(0, within_m=2.5)).X)):
+        pred = predict_labels(model, x)
+        m = classification_metrics(test.y, pred, 20)
+        out[name] = {"n": m["n"], "exact": int(np.sum(pred == test.y)), "accuracy": m["accuracy"],
+                     "within_one": float(np.mean(np.abs(pred - test.y) <= 1))}
+    print(json.dumps(out), flush=True)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     from rail_detect.degree_data import lowpass_residual
 
@@ -129,7 +173,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="read the 300 km/h voids against the other realisations simulated at this speed")
     p.add_argument("--training-runs", default=None, metavar="DIR",
                    help="read the held-out runs of this CA dataset against its training runs instead")
+    p.add_argument("--train-arm", choices=("A", "L"), default=None,
+                   help="train one network from --warm: A the 5 channels, L with the low-passed residual beside them")
+    p.add_argument("--warm", default=None, help="stage-2 CA model file whose member 0 --train-arm starts from")
+    p.add_argument("--epochs", type=int, default=100)
     a = p.parse_args(argv)
+    if a.train_arm:
+        if not a.warm:
+            p.error("--train-arm needs --warm MODEL")
+        train_arm(a.train_arm, a.warm, a.vehicle, a.cutoffs[0], a.epochs, a.workers)
+        return 0
     if a.training_runs:
         read_training_runs(a.training_runs, a.vehicle, a.cutoffs, a.workers)
         return 0

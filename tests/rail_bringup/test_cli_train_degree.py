@@ -104,31 +104,28 @@ def test_train_stage2_names_a_bad_ensemble_size_and_a_missing_dataset(pair_datas
     assert isinstance(msg, str) and "nowhere" in msg and not out.exists()
 
 
-def test_train_stage2_on_soft_ordinal_labels_records_their_width_and_refuses_a_negative_one(pair_dataset, tmp_path):
-    out = tmp_path / "m.pt"
-    rc = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
-                       "--out", str(out), "--ordinal-sigma", "0.5", *SPAN, *COMMON])
+@pytest.mark.parametrize("good, recorded, bad, refusal", [
+    # soft ordinal labels: their width is recorded, a negative one refused
+    (["--ordinal-sigma", "0.5"], ("settings", "ordinal_sigma", 0.5), ["--ordinal-sigma", "-1"],
+     "ordinal_sigma must be a finite number >= 0"),
+    # the low-passed residual: its cut-off is recorded, and it needs the residual
+    (["--measured-minus-reference", "--residual-lowpass", "2"], ("span", "residual_lowpass_m", 2.0),
+     ["--residual-lowpass", "2"], "residual_lowpass_m needs measured_minus_reference"),
+], ids=["ordinal_sigma", "residual_lowpass"])
+def test_train_stage2_records_an_option_in_the_model_file_and_refuses_a_bad_one(pair_dataset, tmp_path, good,
+                                                                                recorded, bad, refusal):
+    def stage2(out, options):
+        return railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle",
+                             "CRH3", "--out", str(out), *options, *SPAN, *COMMON])
+
+    out, bad_out = tmp_path / "m.pt", tmp_path / "bad.pt"
+    rc = stage2(out, good)
     assert rc == 0, rc
     _, meta = load_torch_model(out, expected_kind="stage2_degree/ca_void")
-    assert meta.extra["settings"]["ordinal_sigma"] == 0.5
-    bad = tmp_path / "bad.pt"
-    msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
-                        "--out", str(bad), "--ordinal-sigma", "-1", *SPAN, *COMMON])
-    assert isinstance(msg, str) and "ordinal_sigma must be a finite number >= 0" in msg and not bad.exists()
-
-
-def test_train_stage2_on_the_low_passed_residual_records_the_cut_off_and_refuses_one_without_the_residual(
-        pair_dataset, tmp_path):
-    out = tmp_path / "m.pt"
-    rc = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
-                       "--out", str(out), "--measured-minus-reference", "--residual-lowpass", "2", *SPAN, *COMMON])
-    assert rc == 0, rc
-    _, meta = load_torch_model(out, expected_kind="stage2_degree/ca_void")
-    assert meta.extra["span"]["residual_lowpass_m"] == 2.0
-    bad = tmp_path / "bad.pt"
-    msg = railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle", "CRH3",
-                        "--out", str(bad), "--residual-lowpass", "2", *SPAN, *COMMON])
-    assert isinstance(msg, str) and "residual_lowpass_m needs measured_minus_reference" in msg and not bad.exists()
+    section, key, value = recorded
+    assert meta.extra[section][key] == value
+    msg = stage2(bad_out, bad)
+    assert isinstance(msg, str) and refusal in msg and not bad_out.exists()
 
 
 def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its_models(pair_dataset, tmp_path):
