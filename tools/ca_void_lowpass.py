@@ -132,7 +132,7 @@ def train_arm(arm: str, warm: str, vehicle: str, cutoff_m: float, epochs: int, w
     import torch
     from ca_void_place import CA_SPAN, _split, _widened
 
-    from rail_detect.degree_data import DegreeSpanConfig, build_degree_data
+    from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, lowpass_residual
     from rail_detect.degree_pipeline import classification_metrics
     from rail_detect.degree_training import fit_degree_model, predict_labels
 
