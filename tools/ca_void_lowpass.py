@@ -5,6 +5,7 @@
                                     [--template-speed-kmh 305]
     python tools/ca_void_lowpass.py --training-runs data/degree_ca_anywhere [--vehicle CRH2] [--cutoffs 4]
     python tools/ca_void_lowpass.py --train-arm A|L --warm MODEL [--vehicle CRH2] [--epochs 100] [--cutoffs 4]
+    python tools/ca_void_lowpass.py --physics-templates data/degree_ca_anywhere [--vehicle CRH2] [--cutoffs 4]
 
 For one vehicle at 300 km/h it simulates a void of each of the 20 class lengths starting at 10 places
 0.65 m apart over one slab pitch, on three track realisations (irregularity seeds 101, 202, 303), and
@@ -27,6 +28,12 @@ CA model ``--warm`` (lr 0.0005, patience 40, as the warm starts of the shipped r
 whose stem weights start at zero (so L starts as that member; their input scale is the residual's).
 It prints one JSON line: exact and within-one readings of the 160 held-out runs at exact and drawn
 starts.
+
+With ``--physics-templates DIR`` (analysis by synthesis) every held-out run of the dataset is read as
+the length of its nearest void simulated at the run's own speed on other tracks (irregularity seeds
+101 and 202, noiseless; 20 lengths x 20 starts 0.325 m apart over one slab pitch), for the residual
+and low-passed at each cut-off, with one and two template tracks, without and with shifts
+(9 min on 2 cores).
 README_degree, "CA voids: the quasi-static response", has the readings (3 min on 2 cores, 5 with noise).
 """
 from __future__ import annotations
@@ -161,6 +168,48 @@ def train_arm(arm: str, warm: str, vehicle: str, cutoff_m: float, epochs: int, w
     return out
 
 
+def read_physics_templates(data_dir: str, vehicle: str, cutoffs: list[float], workers: int) -> None:
+    """Print the analysis-by-synthesis reading of the held-out runs of ``data_dir`` (module notes)."""
+    from rail_detect.ca_void_separability import SeparabilityConfig, _span_config, shift_distances, void_inputs
+    from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split, lowpass_residual
+
+    base = DegreeSpanConfig(span_length_m=13.0, samples=555, span_before_m=3.4, start_jitter_m=2.5,
+                            noise_percent=2.0, measured_minus_reference=True, wavelength_method="spectral_peak")
+    d = build_degree_data(data_dir, "ca_void", base, vehicles=[vehicle], workers=workers, progress=False)
+    _, te = held_out_split(d, [275.0, 325.0])
+    held = d.subset(te)
+    bank = {}
+    for v in sorted(set(float(x) for x in held.speed_kmh)):
+        cfg = SeparabilityConfig(vehicle=vehicle, speed_kmh=v, n_starts=20, start_step_m=0.325)
+        bank[v] = np.stack([void_inputs(cfg, seed, cfg.starts(), _span_config(None, vehicle), workers,
+                                        desc=f"{v:g} km/h, track {seed}") for seed in (101, 202)])
+        n_lengths = len(cfg.lengths())
+    m, n = held.margin, base.samples
+    dx = base.span_length_m / base.samples
+    bands = [("residual", None)] + [(f"low-passed at {c:g} m", c) for c in cutoffs]
+    for name, cut in bands:
+        def band(z: np.ndarray) -> np.ndarray:
+            return z if cut is None else lowpass_residual(z, dx, cut).astype(np.float64)
+
+        for tracks in (1, 2):
+            for shifted in (False, True):
+                read = []
+                for i in range(len(held)):
+                    t = bank[float(held.speed_kmh[i])][:tracks]
+                    t_len = np.tile(np.arange(n_lengths), t.shape[0] * t.shape[1])
+                    t = band(t.reshape(-1, *t.shape[3:]))
+                    q = band(held.X[i][:, 3:5].astype(np.float64))
+                    if shifted:
+                        d2, _ = shift_distances(q, t, m, n)
+                    else:
+                        d2 = ((t[..., m:m + n] - q[..., m:m + n]) ** 2).sum(axis=(1, 2, 3))
+                    read.append(t_len[int(np.argmin(d2))])
+                r = np.asarray(read)
+                print(f"{vehicle} held-out runs against simulated voids, {name:22s} {tracks} track(s), "
+                      f"{'shifts +-2.5 m' if shifted else 'no shift':14s} exact {100 * np.mean(r == held.y):5.2f} %, "
+                      f"within one {100 * np.mean(abs(r - held.y) <= 1):5.2f} % (of {len(r)})", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     from rail_detect.degree_data import lowpass_residual
 
@@ -177,7 +226,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="train one network from --warm: A the 5 channels, L with the low-passed residual beside them")
     p.add_argument("--warm", default=None, help="stage-2 CA model file whose member 0 --train-arm starts from")
     p.add_argument("--epochs", type=int, default=100)
+    p.add_argument("--physics-templates", default=None, metavar="DIR",
+                   help="read the held-out runs of this CA dataset against voids simulated at their speeds")
     a = p.parse_args(argv)
+    if a.physics_templates:
+        read_physics_templates(a.physics_templates, a.vehicle, a.cutoffs, a.workers)
+        return 0
     if a.train_arm:
         if not a.warm:
             p.error("--train-arm needs --warm MODEL")
