@@ -77,11 +77,23 @@ def simulate(vehicle: str, noise_percent: float, workers: int, speed_kmh: float 
     return x.reshape(len(SEEDS), len(starts), len(lengths), *x.shape[1:]), span
 
 
+def nearest(query: np.ndarray, templates: np.ndarray, margin: int, samples: int, shifted: bool) -> int:
+    """Index of the template nearest to ``query`` (squared distance over the span ``[margin, margin +
+    samples)``; with ``shifted``, the smallest over every shift of the template within its margins)."""
+    from rail_detect.ca_void_separability import shift_distances
+
+    if shifted:
+        d2, _ = shift_distances(query, templates, margin, samples)
+    else:
+        sl = slice(margin, margin + samples)
+        d2 = ((templates[..., sl] - query[..., sl]) ** 2).sum(axis=tuple(range(1, templates.ndim)))
+    return int(np.argmin(d2))
+
+
 def read_across_realisations(x: np.ndarray, margin: int, samples: int, shifted: bool,
                              templates_from: np.ndarray | None = None) -> tuple[float, float]:
     """Exact and within-one shares of the nearest-input reading of each realisation of ``x`` by the
     others (of ``templates_from``, same shape, e.g. another speed; default ``x``)."""
-    from rail_detect.ca_void_separability import shift_distances
 
     r_, s_, l_ = x.shape[:3]
     t_all = x if templates_from is None else templates_from
@@ -91,13 +103,7 @@ def read_across_realisations(x: np.ndarray, margin: int, samples: int, shifted: 
         t_len = np.tile(np.arange(l_), (r_ - 1) * s_)
         for s in range(s_):
             for length in range(l_):
-                q = x[r, s, length]
-                if shifted:
-                    d2, _ = shift_distances(q, templates, margin, samples)
-                else:
-                    sl = slice(margin, margin + samples)
-                    d2 = ((templates[..., sl] - q[..., sl]) ** 2).sum(axis=(1, 2, 3))
-                read = t_len[int(np.argmin(d2))]
+                read = t_len[nearest(x[r, s, length], templates, margin, samples, shifted)]
                 exact += int(read == length)
                 within += int(abs(read - length) <= 1)
     n = r_ * s_ * l_
@@ -106,7 +112,6 @@ def read_across_realisations(x: np.ndarray, margin: int, samples: int, shifted: 
 
 def read_training_runs(data_dir: str, vehicle: str, cutoffs: list[float], workers: int) -> None:
     """Print the nearest-training-input reading of the held-out runs of ``data_dir``."""
-    from rail_detect.ca_void_separability import shift_distances
     from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split
 
     base = DegreeSpanConfig(span_length_m=13.0, samples=555, span_before_m=3.4, start_jitter_m=2.5,
@@ -119,14 +124,7 @@ def read_training_runs(data_dir: str, vehicle: str, cutoffs: list[float], worker
         templates, t_y = d.X[tr][:, :, 3:5].astype(np.float64), d.y[tr]
         queries, q_y = d.X[te][:, :, 3:5].astype(np.float64), d.y[te]
         for shifted in (False, True):
-            read = []
-            for q in queries:
-                if shifted:
-                    d2, _ = shift_distances(q, templates, m, n)
-                else:
-                    d2 = ((templates[..., m:m + n] - q[..., m:m + n]) ** 2).sum(axis=(1, 2, 3))
-                read.append(t_y[int(np.argmin(d2))])
-            r = np.asarray(read)
+            r = np.asarray([t_y[nearest(q, templates, m, n, shifted)] for q in queries])
             print(f"{vehicle} held-out runs, {name:22s} {'shifts +-2.5 m' if shifted else 'no shift':14s} "
                   f"exact {100 * np.mean(r == q_y):5.2f} %, within one {100 * np.mean(abs(r - q_y) <= 1):5.2f} % "
                   f"(of {len(q_y)}; {len(t_y)} training inputs)", flush=True)
@@ -170,7 +168,7 @@ def train_arm(arm: str, warm: str, vehicle: str, cutoff_m: float, epochs: int, w
 
 def read_physics_templates(data_dir: str, vehicle: str, cutoffs: list[float], workers: int) -> None:
     """Print the analysis-by-synthesis reading of the held-out runs of ``data_dir`` (module notes)."""
-    from rail_detect.ca_void_separability import SeparabilityConfig, _span_config, shift_distances, void_inputs
+    from rail_detect.ca_void_separability import SeparabilityConfig, _span_config, void_inputs
     from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split, lowpass_residual
 
     base = DegreeSpanConfig(span_length_m=13.0, samples=555, span_before_m=3.4, start_jitter_m=2.5,
@@ -199,11 +197,7 @@ def read_physics_templates(data_dir: str, vehicle: str, cutoffs: list[float], wo
                     t_len = np.tile(np.arange(n_lengths), t.shape[0] * t.shape[1])
                     t = band(t.reshape(-1, *t.shape[3:]))
                     q = band(held.X[i][:, 3:5].astype(np.float64))
-                    if shifted:
-                        d2, _ = shift_distances(q, t, m, n)
-                    else:
-                        d2 = ((t[..., m:m + n] - q[..., m:m + n]) ** 2).sum(axis=(1, 2, 3))
-                    read.append(t_len[int(np.argmin(d2))])
+                    read.append(t_len[nearest(q, t, m, n, shifted)])
                 r = np.asarray(read)
                 print(f"{vehicle} held-out runs against simulated voids, {name:22s} {tracks} track(s), "
                       f"{'shifts +-2.5 m' if shifted else 'no shift':14s} exact {100 * np.mean(r == held.y):5.2f} %, "
