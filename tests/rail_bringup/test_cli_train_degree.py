@@ -104,16 +104,17 @@ def test_train_stage2_names_a_bad_ensemble_size_and_a_missing_dataset(pair_datas
     assert isinstance(msg, str) and "nowhere" in msg and not out.exists()
 
 
-@pytest.mark.parametrize("good, recorded, bad, refusal", [
-    # soft ordinal labels: their width is recorded, a negative one refused
+@pytest.mark.parametrize("good, recorded, bad, refusal, resumed_without", [
+    # soft ordinal labels: their width is recorded, a negative one refused, a resume without it refused
     (["--ordinal-sigma", "0.5"], ("settings", "ordinal_sigma", 0.5), ["--ordinal-sigma", "-1"],
-     "ordinal_sigma must be a finite number >= 0"),
-    # the low-passed residual: its cut-off is recorded, and it needs the residual
+     "ordinal_sigma must be a finite number >= 0", "ordinal_sigma (checkpoint 0.5, given 0.0)"),
+    # the low-passed residual: its cut-off is recorded, it needs the residual, and other inputs do not resume
     (["--measured-minus-reference", "--residual-lowpass", "2"], ("span", "residual_lowpass_m", 2.0),
-     ["--residual-lowpass", "2"], "residual_lowpass_m needs measured_minus_reference"),
+     ["--residual-lowpass", "2"], "residual_lowpass_m needs measured_minus_reference", "written for other inputs"),
 ], ids=["ordinal_sigma", "residual_lowpass"])
 def test_train_stage2_records_an_option_in_the_model_file_and_refuses_a_bad_one(pair_dataset, tmp_path, good,
-                                                                                recorded, bad, refusal):
+                                                                                recorded, bad, refusal,
+                                                                                resumed_without):
     def stage2(out, options):
         return railmon.main(["train", "stage2", "--defect", "ca_void", "--data", str(pair_dataset), "--vehicle",
                              "CRH3", "--out", str(out), *options, *SPAN, *COMMON])
@@ -126,6 +127,11 @@ def test_train_stage2_records_an_option_in_the_model_file_and_refuses_a_bad_one(
     assert meta.extra[section][key] == value
     msg = stage2(bad_out, bad)
     assert isinstance(msg, str) and refusal in msg and not bad_out.exists()
+    # resumed without the option (the residual kept): refused, and the model file is left as it was
+    kept = [o for o in good if o == "--measured-minus-reference"]
+    before = out.read_bytes()
+    msg = stage2(out, [*kept, "--resume"])
+    assert isinstance(msg, str) and resumed_without in msg and out.read_bytes() == before
 
 
 def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its_models(pair_dataset, tmp_path):

@@ -335,6 +335,23 @@ def test_resume_refuses_other_data_and_keeps_an_early_stop(tmp_path):
     assert h2['stopped_early'] and h2['epoch'] == h['epoch'] and h2['best_epoch'] == h['best_epoch']
 
 
+def test_resume_refuses_other_settings_or_other_inputs_of_the_same_count(tmp_path):
+    X, y = _spans(6, seed=4, freqs=[0.08, 0.1])
+    kw = dict(num_classes=2, val_fraction=0.25, batch_size=4, seed=5, progress=False, num_threads=1,
+              model_kwargs=TINY)
+    fit_degree_model(X, y, epochs=2, checkpoint_dir=tmp_path, **kw)
+    with pytest.raises(ValueError, match=r"ordinal_sigma \(checkpoint 0.0, given 1.0\)"):
+        fit_degree_model(X, y, epochs=4, checkpoint_dir=tmp_path, resume=True, ordinal_sigma=1.0, **kw)
+    with pytest.raises(ValueError, match=r"lr \(checkpoint 0.001, given 0.002\).*only epochs may change"):
+        fit_degree_model(X, y, epochs=4, checkpoint_dir=tmp_path, resume=True, lr=2e-3, **kw)
+    # the same count of other values (e.g. another span configuration): other data
+    with pytest.raises(ValueError, match="other inputs"):
+        fit_degree_model(np.asarray(X) * 0.5, y, epochs=4, checkpoint_dir=tmp_path, resume=True, **kw)
+    # the refusals left the checkpoint as it was: the same data and settings go on from it
+    _, h = fit_degree_model(X, y, epochs=4, checkpoint_dir=tmp_path, resume=True, **kw)
+    assert h["epoch"] == [1, 2, 3, 4]
+
+
 def test_the_start_shift_head_learns_where_the_crop_starts_and_leaves_the_classifier_alone():
     """offset_weight adds a start-shift regression on the adaptation features; on bursts whose
     start moves with the crop it learns the shift (a constant guess errs by 8 samples on average)."""

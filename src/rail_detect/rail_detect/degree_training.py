@@ -19,6 +19,7 @@ inputs and seed give bit-identical weights. A GPU is used when present (``device
 from __future__ import annotations
 
 import copy
+import hashlib
 import math
 import time
 from contextlib import contextmanager
@@ -246,6 +247,33 @@ def _load_resume_state(path: Path, n: int, n_train: int, n_val: int) -> dict[str
     return saved
 
 
+def _fit_fingerprint(X: torch.Tensor, y: torch.Tensor, place: torch.Tensor | None,
+                     settings: dict[str, Any]) -> dict[str, Any]:
+    """What a resumed run must share with the run that wrote ``last.pt``: a SHA-256 of the inputs,
+    labels and place targets (the same count of other values, e.g. another span configuration,
+    is other data) and the settings that shape the optimisation (all but ``epochs``)."""
+    h = hashlib.sha256()
+    for t in (X, y) if place is None else (X, y, place):
+        a = t.detach().cpu().contiguous().numpy()
+        h.update(f"{a.dtype}{a.shape}".encode())
+        h.update(memoryview(a).cast("B"))
+    return {"data_sha256": h.hexdigest(), "settings": dict(settings)}
+
+
+def _check_fit_fingerprint(path: Path, saved: dict[str, Any] | None, now: dict[str, Any]) -> None:
+    """Refuse to resume ``path`` with other data or settings; older checkpoints carry no fingerprint."""
+    if saved is None:
+        return
+    changed = [f"{k} (checkpoint {saved['settings'].get(k)!r}, given {v!r})"
+               for k, v in now["settings"].items() if saved["settings"].get(k) != v]
+    if changed:
+        raise ValueError(f"{path} was written with other settings: {'; '.join(changed)}; resume it with "
+                         "the same settings (only epochs may change), or remove it to start afresh")
+    if saved["data_sha256"] != now["data_sha256"]:
+        raise ValueError(f"{path} was written for other inputs (the same count, other values: e.g. another "
+                         "span configuration or dataset); resume needs the same data, or remove it to start afresh")
+
+
 def fit_degree_model(
     X: Any,
     y: Any,
@@ -348,8 +376,9 @@ def fit_degree_model(
         Go on from ``checkpoint_dir/last.pt`` when it is there: weights, optimizer, learning-rate
         schedule, random streams, best epoch and patience count, so that a run cut off (or
         called again with more ``epochs``) ends as one uninterrupted run would. The same data
-        and settings must be given; a run that stopped early stays stopped. Without the file the
-        run starts afresh.
+        and settings must be given (only ``epochs`` may change): other inputs, even of the same
+        count, or another setting (e.g. ``ordinal_sigma``, ``lr``) are refused, naming what
+        differs. A run that stopped early stays stopped. Without the file the run starts afresh.
 
     Returns
     -------
@@ -393,6 +422,12 @@ def fit_degree_model(
     ckpt = Path(checkpoint_dir) if checkpoint_dir is not None else None
     if ckpt is not None:
         ckpt.mkdir(parents=True, exist_ok=True)
+        fingerprint = _fit_fingerprint(Xt, yt, place, dict(
+            num_classes=int(num_classes), val_fraction=float(val_fraction), batch_size=int(batch_size),
+            lr=float(lr), weight_decay=float(weight_decay), patience=int(patience), seed=int(seed),
+            select_on=select_on, crop_length=int(crop), crop_rms_normalise=bool(crop_rms_normalise),
+            offset_weight=float(offset_weight), place_weight=float(place_weight),
+            ordinal_sigma=float(ordinal_sigma)))
 
     with _threads(num_threads), torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
@@ -443,6 +478,7 @@ def fit_degree_model(
             if (place_head is None) != (r.get("place_head") is None):
                 raise ValueError(f"{ckpt / 'last.pt'} was written with place_weight "
                                  f"{'> 0' if r.get('place_head') is not None else '0'}; resume it the same way")
+            _check_fit_fingerprint(ckpt / "last.pt", r.get("fit"), fingerprint)
             model.load_state_dict(saved["state_dict"])
             opt.load_state_dict(saved["optimizer"])
             sched.load_state_dict(r["scheduler"])
@@ -528,7 +564,7 @@ def fit_degree_model(
                     "torch_rng": torch.get_rng_state(), "best_loss": best_loss, "best_acc": best_acc,
                     "best_epoch": best_epoch, "bad": bad, "stopped_early": stopped_early,
                     "best_state": best_state, "n_samples": n, "n_train": len(train_idx),
-                    "n_val": len(val_idx),
+                    "n_val": len(val_idx), "fit": fingerprint,
                     "offset_head": None if offset_head is None else offset_head.state_dict(),
                     "place_head": None if place_head is None else place_head.state_dict()})
             if hasattr(bar, "set_postfix"):

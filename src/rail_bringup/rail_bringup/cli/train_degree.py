@@ -274,7 +274,8 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
         model, hist = train_degree(train, settings=st, checkpoint_dir=ckpt, progress=not args.no_progress,
                                    resume=args.resume, init_model=init)
     except ValueError as exc:
-        return f"railmon train stage2: --init-model: {exc}"
+        which = " / ".join(o for o, on in (("--init-model", init is not None), ("--resume", args.resume)) if on)
+        return f"railmon train stage2: {which + ': ' if which else ''}{exc}"
     met = evaluate_degree(model, test)
     best, val = best_epoch_and_val_accuracy(hist)
     vals = [v for v in (val if isinstance(val, list) else [val]) if v is not None]
