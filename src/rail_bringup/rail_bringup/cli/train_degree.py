@@ -115,7 +115,7 @@ def add_stage2_parser(verbs: Any) -> None:
     p.add_argument("--resume", action="store_true",
                    help="go on from the checkpoints of an earlier run of the same command (each member's "
                         "last.pt); with a larger --epochs it trains on; the result is that of one "
-                        "uninterrupted run")
+                        "uninterrupted run. Other settings (any but --epochs) or other inputs are refused")
     p.add_argument("--init-model", default=None, metavar="MODEL",
                    help="warm start: begin from the weights of this stage-2 model file (same defect, vehicle, "
                         "input and architecture; an ensemble gives each member its own) with a fresh optimizer "
