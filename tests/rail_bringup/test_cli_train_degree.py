@@ -52,6 +52,9 @@ def test_train_stage2_writes_a_seed_ensemble_and_stage3_adapts_it_to_the_other_v
     adapted, meta3 = load_torch_model(m3, expected_kind="stage3_degree/ca_void")
     assert isinstance(adapted, SeedEnsemble) and len(adapted.members) == 2
     assert meta3.vehicle_type == "CRH2" and meta3.extra["source_vehicle_type"] == "CRH3"
+    # adapt or not: 2 held-out source runs are too few to estimate from, and the file says so
+    assert meta3.extra["transfer_choice"]["chosen"] is None
+    assert "got 2 and" in meta3.extra["transfer_choice"]["skipped"]
 
     # the saved models read on the dataset again, without training, give the held-out accuracies
     # the training commands recorded

@@ -13,7 +13,7 @@ from rail_detect.degree_data import DegreeSpanConfig, build_degree_data
 from rail_detect.degree_estimator import DegreeEstimator, concatenate_blocks
 from rail_detect.degree_pipeline import DegreeTrainSettings, build_model, stage2_metadata, stage3_metadata
 from rail_detect.model_store import read_metadata, save_torch_model
-from rail_msgs_py.codecs import AccelerationBlock
+from rail_msgs_py.codecs import AccelerationBlock, Defect
 from rail_sim.dataset.factory import generate
 from rail_sim.dataset.store import Dataset
 from rail_sim.dataset.sweep import SweepConfig
@@ -140,6 +140,48 @@ def test_estimator_uses_the_adapted_model_for_the_other_vehicle_type(tiny_datase
         est.select("rail_corrugation", "CRH3")
     with pytest.raises(ValueError, match="defect must be one of"):
         est.select("squat", "CRH3")
+
+
+def test_a_stage3_model_that_chose_not_to_transfer_hands_its_vehicle_to_its_source(tiny_dataset, model_dir, tmp_path):
+    from rail_detect.degree_attacher import DegreeAttacher
+    from rail_detect.model_store import model_version
+
+    out, d, m2, m3 = model_dir
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    src = tmp_path / "stage2_ca_void_CRH3.pt"
+    src.write_bytes((out / "stage2_ca_void_CRH3.pt").read_bytes())
+    src_meta = read_metadata(src)
+    declined = {"transfer_choice": {"chosen": "not transfer"}}
+    meta3 = stage3_metadata(m3, src_meta, d, "CRH2", "mfmm", st, {}, extra=declined,
+                            source_version=model_version(src, src_meta.training_manifest_sha256))
+    save_torch_model(tmp_path / "stage3_ca_void_CRH3_to_CRH2.pt", m3, meta3)
+    est = DegreeEstimator.from_directory(tmp_path, stage2_vehicles=["CRH3"])  # the paper's case: labels for CRH3
+    m, stage, mismatch = est.select("ca_void", "CRH2")
+    assert m.path == src and stage == "resnet" and mismatch
+    run, spec, twin = _ca_run(tiny_dataset)
+    start = spec.defect["start_m"]
+    e = est.estimate("ca_void", start, _blocks(run, 250, "CRH2"), _reference(twin, start - 1.0, 8.0),
+                     reference_speed_mps=twin.speed_mps)
+    third = next(x for x in est.models if x.stage == 3)
+    assert e.model_vehicle_type == "CRH3" and e.transfer_declined_by == third.version
+    j = int(np.flatnonzero(d.run_id == spec.run_id)[0])
+    with torch.no_grad():
+        assert e.label == int(m2(torch.as_tensor(d.X[j:j + 1])).argmax())  # the source model's reading
+    report = DegreeAttacher._with_degree(Defect(defect_type="ca_mortar_disengagement", severity_level=1,
+                                                mileage_start_m=start, mileage_end_m=start + 3.25, confidence=0.9, stage="svm",
+                                                vehicle_type="CRH2"), e)
+    assert report.evidence["degree_transfer_declined"] == 1.0 and report.stage == "resnet"
+    # on CRH3 itself nothing is declined; with the choices off the stage-3 model reads CRH2
+    assert est.select("ca_void", "CRH3")[0].path == src
+    assert est.estimate("ca_void", start, _blocks(run, 250, "CRH3"), _reference(twin, start - 1.0, 8.0),
+                        reference_speed_mps=twin.speed_mps).transfer_declined_by == ""
+    off = DegreeEstimator.from_directory(tmp_path, stage2_vehicles=["CRH3"], transfer_choices=False)
+    assert off.select("ca_void", "CRH2")[1] == "transfer"
+    # a stage-3 file whose source is not among the models keeps its vehicle
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    (alone / "stage3_ca_void_CRH3_to_CRH2.pt").write_bytes((tmp_path / "stage3_ca_void_CRH3_to_CRH2.pt").read_bytes())
+    assert DegreeEstimator.from_directory(alone).select("ca_void", "CRH2")[1] == "transfer"
 
 
 def test_estimator_refuses_blocks_that_do_not_cover_the_span(tiny_dataset, model_dir):

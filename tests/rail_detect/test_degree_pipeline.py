@@ -11,7 +11,7 @@ import torch
 from rail_detect.degree_data import DegreeData, DegreeSpanConfig, build_degree_data, held_out_split
 from rail_detect.degree_pipeline import (DegreeTrainSettings, build_model, classification_metrics,
                                          evaluate_degree, merge_results, stage2_metadata, stage3_metadata,
-                                         train_degree, transfer_degree)
+                                         train_degree, transfer_choice, transfer_degree)
 from rail_detect.degree_report import PAPER, write_degree_report
 from rail_detect.model_store import ModelFileError, load_torch_model, read_metadata, save_torch_model
 
@@ -308,7 +308,7 @@ def test_adapting_a_crh3_model_to_crh2_improves_crh2_accuracy_over_no_transfer(t
                  workers=1, progress=False, shard_size=8)
         data[v] = build_degree_data(tmp_path / v, "ca_void", span, progress=False)
     st = DegreeTrainSettings(width=8, fc_dims=(32, 16), epochs=60, patience=15, batch_size=8, transfer_epochs=15)
-    src_tr, _ = held_out_split(data["CRH3"], [300])
+    src_tr, src_te = held_out_split(data["CRH3"], [300])
     assert len(data["CRH3"]) == len(data["CRH2"]) == 30
     tgt_tr, tgt_te = held_out_split(data["CRH2"], [300])
     model, _ = train_degree(data["CRH3"].subset(src_tr), settings=st)
@@ -318,7 +318,41 @@ def test_adapting_a_crh3_model_to_crh2_improves_crh2_accuracy_over_no_transfer(t
     after = evaluate_degree(adapted, target_test)["accuracy"]
     print(f"CRH2 held-out accuracy: {before:.3f} without transfer, {after:.3f} after MFMM")
     assert after > before
+    # adapt or not: 10 held-out CRH3 runs are too few for the default, and the record says so
+    src_te_data, tgt_tr_data = data["CRH3"].subset(src_te), data["CRH2"].subset(tgt_tr)
+    few = transfer_choice(model, adapted, src_te_data, tgt_tr_data)
+    assert few["chosen"] is None and "got 10 and 20" in few["skipped"]
+    # read anyway (min_runs 10) it estimates each candidate from its own source-side errors. Here it
+    # prefers the source model (source error 0.6 against the adapted 0.7), although the adapted reads
+    # CRH2 better: 10 runs cannot tell a 20-point target gain from these weights
+    choice = transfer_choice(model, adapted, src_te_data, tgt_tr_data, min_runs=10)
+    assert choice["n_source_val"] == 10 and choice["n_target_unlabelled"] == 20
+    for name, m in (("adapted", adapted), ("not transfer", model)):
+        e = choice["estimates"][name]
+        assert e["source_risk"] == pytest.approx(1 - evaluate_degree(m, src_te_data)["accuracy"])
+        assert 0 < e["effective_sample_size"] <= 10
+    assert choice["chosen"] == min(choice["estimates"], key=lambda k: choice["estimates"][k]["risk"])
 
+
+
+def test_transfer_choice_reads_each_candidate_in_its_own_features_and_records_the_lower_risk():
+    st = DegreeTrainSettings(width=4, fc_dims=(16, 8))
+    torch.manual_seed(0)
+    source = build_model("proposed", "ca_void", 4, st).eval()
+    torch.manual_seed(1)
+    adapted = build_model("proposed", "ca_void", 4, st).eval()
+    val, target = _fake_data(60, "CRH3"), _fake_data(80, "CRH2")
+    target = replace(target, X=target.X * 3.0 + 1.0)  # another vehicle: its inputs elsewhere
+    choice = transfer_choice(source, adapted, val, target)
+    assert json.loads(json.dumps(choice)) == choice  # kept in the model file's metadata
+    assert (choice["n_source_val"], choice["n_target_unlabelled"], choice["C"]) == (60, 80, 1.0)
+    for name, m in (("adapted", adapted), ("not transfer", source)):
+        e = choice["estimates"][name]
+        assert e["source_risk"] == pytest.approx(1 - evaluate_degree(m, val)["accuracy"])
+        assert 0 < e["effective_sample_size"] <= 60 and e["n_target"] == 80
+    assert choice["chosen"] == min(choice["estimates"], key=lambda k: choice["estimates"][k]["risk"])
+    # the same model twice: a tie, which keeps the adapted one
+    assert transfer_choice(source, source, val, target)["chosen"] == "adapted"
 
 
 def test_confusion_errors_by_hand():

@@ -47,4 +47,5 @@ detector:
     degree_start_shifts_m: ''          # e.g. '-0.5,0,0.5': start shifts (m) averaged by uncertain-start models; '' = default (one read)
     degree_flat_stand_in: false        # true: read a wheelset judged flat from a healthy one in the degree inputs
     degree_flat_models: true           # a vehicle with a wheelset judged flat: read with the models trained with wheel flats
+    degree_transfer_choices: true      # a stage-3 model that chose 'not transfer' (DEV, no target labels): read by its source
     input_queue_depth: 200             # input subscription history; holes in the window grid -> /diagnostics

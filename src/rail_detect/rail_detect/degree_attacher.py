@@ -236,5 +236,7 @@ class DegreeAttacher:
             evidence['degree_flat_wheelsets_unreplaced'] = float(len(unreplaced))
         if getattr(est, 'flat_model', False):
             evidence['degree_flat_model'] = 1.0
+        if getattr(est, 'transfer_declined_by', ''):
+            evidence['degree_transfer_declined'] = 1.0  # the stage-3 model's recorded choice: its source reads
         return replace(report, degree=float(est.degree), degree_unit=unit, stage=est.stage,
                        model_version=est.model_version, evidence=evidence)

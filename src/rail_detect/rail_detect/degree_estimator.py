@@ -63,7 +63,8 @@ from .degree_input import build_degree_input
 from .model_store import ModelFileError, ModelMetadata, file_sha256, load_torch_model, model_version
 
 __all__ = ["DEFAULT_START_SHIFTS_M", "DegreeEstimate", "DegreeModel", "DegreeEstimator", "concatenate_blocks",
-           "default_model_dir", "flat_substitutes", "has_axle_box_sides", "shift_samples", "wheelset_records_of"]
+           "default_model_dir", "flat_substitutes", "has_axle_box_sides", "shift_samples", "source_model_of",
+           "wheelset_records_of"]
 
 #: Start shifts (m) whose readings are averaged by default, per degree key, for models trained
 #: for an uncertain start: none, every model reads its span once. Five reads within +-0.5 m
@@ -113,6 +114,11 @@ class DegreeEstimate:
         wheel flats, or no healthy wheelset was left.
     flat_model : bool
         The model was trained on runs with wheel flats (chosen because a wheelset was judged flat).
+    transfer_declined_by : str
+        Version of the running vehicle's stage-3 model whose recorded adapt-or-not choice
+        (``extra.transfer_choice``, deep embedded validation without target labels) preferred its
+        source model: the degree is that source model's (``stage`` "resnet", ``vehicle_mismatch``).
+        Empty otherwise.
     """
 
     defect: str
@@ -131,6 +137,7 @@ class DegreeEstimate:
     substituted_wheelsets: tuple[tuple[int, int], ...] = ()
     unreplaced_flat_wheelsets: tuple[int, ...] = ()
     flat_model: bool = False
+    transfer_declined_by: str = ""
 
 
 @dataclass
@@ -295,6 +302,30 @@ def shift_samples(shifts_m: Sequence[float], config: DegreeSpanConfig) -> np.nda
     return np.rint(np.asarray(shifts_m, dtype=float) * config.samples / config.span_length_m).astype(int)
 
 
+def source_model_of(model: DegreeModel, candidates: Sequence[DegreeModel]) -> tuple[DegreeModel | None, str]:
+    """The stage-2 model among ``candidates`` that the stage-3 ``model`` was adapted from, and how it was found.
+
+    By the source file's version the stage-3 metadata records (``extra.source_model_version``), else (older
+    files) by defect, source vehicle and training manifest (``extra.source_training_manifest_sha256``): a
+    stage-2 model trained on the same runs, not necessarily the same weights. Returns ``(None, reason)``
+    when none matches.
+    """
+    ex = model.metadata.extra
+    stage2 = [c for c in candidates if c.stage == 2 and c.defect == model.defect
+              and c.metadata.vehicle_type == ex.get("source_vehicle_type")]
+    version = ex.get("source_model_version")
+    if version:
+        hit = next((c for c in stage2 if c.version == version), None)
+        return (hit, "version") if hit else (None, f"no stage-2 model of version {version} beside it")
+    manifest = ex.get("source_training_manifest_sha256")
+    hits = [c for c in stage2 if manifest and c.metadata.training_manifest_sha256 == manifest]
+    if len(hits) == 1:
+        return hits[0], "training manifest"
+    return None, (f"{len(hits)} stage-2 {ex.get('source_vehicle_type')} models share its source's training "
+                  f"manifest" if hits else f"no stage-2 {ex.get('source_vehicle_type')} model of its source's "
+                  f"training manifest {str(manifest)[:12]} beside it")
+
+
 class DegreeEstimator:
     """Stage-2 / stage-3 model selection and inference for stage-1 spans.
 
@@ -321,12 +352,17 @@ class DegreeEstimator:
     flat_models : bool, default True
         On a vehicle with a wheelset given as flat, prefer a model trained with wheel flats
         (module notes). False: such models are never used.
+    transfer_choices : bool, default True
+        Honour a stage-3 model's recorded adapt-or-not choice (``extra.transfer_choice``, written
+        by ``railmon train stage3``): where it chose "not transfer", its vehicle is read by the
+        source stage-2 model it was adapted from (when that file is among the models). False:
+        a vehicle without a stage-2 model of its own always gets its stage-3 model.
     """
 
     def __init__(self, model_paths: Iterable[str | Path], span_before_m: float | None = None,
                  stage2_vehicles: Iterable[str] | None = None,
                  start_shifts_m: Mapping[str, Sequence[float]] | Sequence[float] | None = None,
-                 flat_stand_in: bool = False, flat_models: bool = True) -> None:
+                 flat_stand_in: bool = False, flat_models: bool = True, transfer_choices: bool = True) -> None:
         self.models: list[DegreeModel] = []
         for p in model_paths:
             model, meta = load_torch_model(p)
@@ -338,6 +374,7 @@ class DegreeEstimator:
         self.span_before_m = None if span_before_m is None else float(span_before_m)
         self.flat_stand_in = bool(flat_stand_in)
         self.flat_models = bool(flat_models)
+        self.transfer_choices = bool(transfer_choices)
         self._gains: dict[Path, Any] = {}  # model path -> CorrugationGain, parsed on first use
         self.start_shifts_m = self._shift_table(start_shifts_m)
         if stage2_vehicles is not None:
@@ -431,9 +468,36 @@ class DegreeEstimator:
         for stage, name in ((2, "resnet"), (3, "transfer")):
             for m in of_type:
                 if m.stage == stage and m.metadata.vehicle_type == vehicle_type:
-                    return m, name, False
+                    source = self._declined_for(m, of_type)
+                    return (source, "resnet", True) if source is not None else (m, name, False)
         fallback = [m for m in of_type if m.stage == 2] or of_type
         return fallback[0], ("resnet" if fallback[0].stage == 2 else "transfer"), True
+
+    @staticmethod
+    def declines_transfer(m: DegreeModel) -> bool:
+        """True for a stage-3 model whose recorded adapt-or-not choice is "not transfer"."""
+        return m.stage == 3 and (m.metadata.extra.get("transfer_choice") or {}).get("chosen") == "not transfer"
+
+    def _declined_for(self, m: DegreeModel, candidates: Sequence[DegreeModel]) -> DegreeModel | None:
+        """The source model to read instead of stage-3 model ``m`` (``transfer_choices``), or None."""
+        if not (self.transfer_choices and self.declines_transfer(m)):
+            return None
+        return source_model_of(m, candidates)[0]
+
+    def transfer_declined_by(self, chosen: DegreeModel, vehicle_type: str) -> str:
+        """Version of the stage-3 model of ``vehicle_type`` that handed its reading to ``chosen``, or ""."""
+        if chosen.stage != 2 or chosen.metadata.vehicle_type == vehicle_type:
+            return ""
+        for m in self.models:
+            if (m.stage == 3 and m.defect == chosen.defect and m.metadata.vehicle_type == vehicle_type
+                    and self._declined_for(m, self.models) is chosen):
+                return m.version
+        return ""
+
+    @staticmethod
+    def _vehicle_of(vehicle_type: str | None, blocks: Sequence[Any]) -> str:
+        """The running vehicle type: ``vehicle_type``, else the blocks'."""
+        return vehicle_type if vehicle_type is not None else str(getattr(blocks[0], "vehicle_type", ""))
 
     def choose(self, defect: str, vehicle_type: str, axle_box_sides: bool = False,
                flat_wheelsets: Iterable[int] = ()) -> tuple[DegreeModel, str, bool]:
@@ -530,7 +594,8 @@ class DegreeEstimator:
                               span_length_m=float(cfg.span_length_m), start_shifts_m=shifts,
                               substituted_wheelsets=tuple(sorted(subs.items())),
                               unreplaced_flat_wheelsets=tuple(w for w in flat if w <= nw_model and w not in subs),
-                              flat_model=chosen.trained_with_wheel_flats)
+                              flat_model=chosen.trained_with_wheel_flats,
+                              transfer_declined_by=self.transfer_declined_by(chosen, self._vehicle_of(vehicle_type, blocks)))
 
     def input_of(self, defect: str, defect_start_m: float, blocks: Sequence[Any], reference: Any,
                  reference_speed_mps: float | None = None, vehicle_type: str | None = None,
@@ -585,7 +650,7 @@ class DegreeEstimator:
                      wavelength_m: float | Sequence[float] | None, corrugation_length_m: float | None,
                      flat_wheelsets: Iterable[int] = ()) -> tuple[np.ndarray, DegreeModel, str, bool, DegreeSpanConfig]:
         """The chosen model's input over its span and margins, transformed as in training."""
-        vt = vehicle_type if vehicle_type is not None else str(getattr(blocks[0], "vehicle_type", ""))
+        vt = self._vehicle_of(vehicle_type, blocks)
         flat_wheelsets = tuple(flat_wheelsets)
         chosen, stage, mismatch = self.choose(defect, vt, has_axle_box_sides(blocks[0].channels), flat_wheelsets)
         meta = chosen.metadata

@@ -29,7 +29,7 @@ import torch
 
 from .degree_classes import degree_classes
 from .degree_data import DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs, runs_of
-from .degree_estimator import DegreeEstimator, DegreeModel, shift_samples
+from .degree_estimator import DegreeEstimator, shift_samples, source_model_of
 from .degree_pipeline import classification_metrics
 from .degree_report import DEFECT_TITLES, PAPER, confusion_errors, format_percent, nested_get, plot_confusion
 
@@ -63,30 +63,6 @@ def shift_averaged_labels(model: Callable[[torch.Tensor], torch.Tensor], data: D
             prob = prob + torch.cat([torch.softmax(model(torch.as_tensor(x[i:i + batch_size])), 1)
                                      for i in range(0, len(x), batch_size)]).numpy()
     return np.asarray(prob).argmax(1) if len(data) else np.zeros(0, dtype=int)
-
-
-def source_model_of(model: DegreeModel, candidates: Sequence[DegreeModel]) -> tuple[DegreeModel | None, str]:
-    """The stage-2 model among ``candidates`` that the stage-3 ``model`` was adapted from, and how it was found.
-
-    By the source file's version the stage-3 metadata records (``extra.source_model_version``), else (older
-    files) by defect, source vehicle and training manifest (``extra.source_training_manifest_sha256``): a
-    stage-2 model trained on the same runs, not necessarily the same weights. Returns ``(None, reason)``
-    when none matches.
-    """
-    ex = model.metadata.extra
-    stage2 = [c for c in candidates if c.stage == 2 and c.defect == model.defect
-              and c.metadata.vehicle_type == ex.get("source_vehicle_type")]
-    version = ex.get("source_model_version")
-    if version:
-        hit = next((c for c in stage2 if c.version == version), None)
-        return (hit, "version") if hit else (None, f"no stage-2 model of version {version} beside it")
-    manifest = ex.get("source_training_manifest_sha256")
-    hits = [c for c in stage2 if manifest and c.metadata.training_manifest_sha256 == manifest]
-    if len(hits) == 1:
-        return hits[0], "training manifest"
-    return None, (f"{len(hits)} stage-2 {ex.get('source_vehicle_type')} models share its source's training "
-                  f"manifest" if hits else f"no stage-2 {ex.get('source_vehicle_type')} model of its source's "
-                  f"training manifest {str(manifest)[:12]} beside it")
 
 
 def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model_dir: str | Path | None = None,

@@ -39,7 +39,8 @@ from .degree_classes import degree_classes
 from .degree_input import N_DEGREE_CHANNELS
 from .degree_data import (LABEL_OF_DEFECT, DegreeData, DegreeSpanConfig, build_degree_data, dataset_dirs,
                           defect_place_targets, held_out_split, runs_of, wheel_flat_runs)
-from .degree_training import adapt_batchnorm, fit_degree_model, fit_transfer, predict_labels, pseudo_labels
+from .degree_training import (adapt_batchnorm, adaptation_features, fit_degree_model, fit_transfer, predict_labels,
+                              pseudo_labels)
 from .ensemble import SeedEnsemble, ensemble_members
 from .model_store import ModelMetadata, degree_model_metadata
 from .resnet1d import MultiWheelsetResNet1d
@@ -54,6 +55,7 @@ __all__ = [
     "train_degree",
     "evaluate_degree",
     "transfer_degree",
+    "transfer_choice",
     "ensemble_history",
     "best_epoch_and_val_accuracy",
     "stage2_metadata",
@@ -65,6 +67,10 @@ __all__ = [
     "run_degree_experiments",
 ]
 
+#: Fewest labelled source runs and unlabelled target runs :func:`transfer_choice` estimates from by
+#: default: on 10 source runs of a generated pair it chose the model that read the target worse
+#: (tests/rail_detect/test_degree_pipeline.py); the shipped pairs have 160-252.
+MIN_CHOICE_RUNS = 50
 #: Table-13 models: the proposed network and the four comparison models.
 ARCHITECTURES = ("proposed", "cnn", "resnet", "rnn", "lstm")
 #: Table-14 methods -> (k1 MMD, k2 CORAL, k3 MOM); "none" evaluates the source model as is.
@@ -465,6 +471,39 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
         pseudo_weight=st.pseudo_weight, **crop)
     hist["method"] = method
     return model, hist
+
+
+def transfer_choice(source_model: nn.Module, adapted_model: nn.Module, source_val: DegreeData,
+                    target_unlabelled: DegreeData, C: float = 1.0, seed: int = 0,
+                    min_runs: int = MIN_CHOICE_RUNS) -> dict[str, Any]:
+    """Adapt or not, without target labels: deep embedded validation of both candidates.
+
+    ``source_val``: labelled source runs the models were not trained on (e.g. the source vehicle's
+    held-out speeds); ``target_unlabelled``: the target runs stage 3 adapted on (labels not read).
+    Each candidate is read at the exact starts in its own adaptation features
+    (:func:`~rail_detect.degree_training.adaptation_features`) with the 0-1 loss, so ``1 - risk``
+    estimates its target accuracy (:mod:`rail_detect.transfer_selection`). Returns the
+    JSON-serialisable record that stage-3 metadata keep as ``extra.transfer_choice``:
+    ``{"method", "chosen": "adapted" | "not transfer", "estimates": {candidate: DevEstimate fields},
+    "C", "n_source_val", "n_target_unlabelled"}``; a tie keeps the adapted model. With fewer than
+    ``min_runs`` runs on either side nothing is estimated: ``chosen`` is None and ``skipped`` says why.
+    """
+    from .transfer_selection import choose_by_dev
+
+    record: dict[str, Any] = {
+        "method": "deep embedded validation (You et al. 2019), 0-1 loss, cross-fitted logistic domain classifier",
+        "C": float(C), "n_source_val": len(source_val), "n_target_unlabelled": len(target_unlabelled)}
+    if min(len(source_val), len(target_unlabelled)) < min_runs:
+        return {**record, "chosen": None, "skipped": f"needs >= {min_runs} labelled source runs and "
+                f"unlabelled target runs; got {len(source_val)} and {len(target_unlabelled)}"}
+    nw = getattr(source_model, "n_wheelsets", None) or source_val.X.shape[1]
+    xs, xt = _inputs(source_val, nw), _inputs(target_unlabelled, nw)
+    cands = {}
+    for name, model in (("adapted", adapted_model), ("not transfer", source_model)):  # ties: the first
+        fs, pred = adaptation_features(model, xs)
+        cands[name] = (fs, (pred != source_val.y).astype(float), adaptation_features(model, xt)[0])
+    chosen, est = choose_by_dev(cands, C=C, seed=seed)
+    return {**record, "chosen": chosen, "estimates": {k: v.to_dict() for k, v in est.items()}}
 
 
 def _gain_extra(data: DegreeData, vehicle: str) -> dict[str, Any]:

@@ -680,6 +680,31 @@ def _features_and_logits(model: nn.Module, x: Tensor) -> tuple[Tensor, Tensor]:
     return feats, head.fc3(head.drop(feats))
 
 
+@torch.no_grad()
+def adaptation_features(model: nn.Module, X: Any, batch_size: int = 128) -> tuple[np.ndarray, np.ndarray]:
+    """The features stage 3 aligns and the predicted labels of a network or seed ensemble, in eval mode.
+
+    Returns ``(features, labels)``: ``(N, members x d)`` (an ensemble's members' features side by
+    side; ``d`` = ``model.head.fc3.in_features``) and ``(N,)`` from the mean member probability.
+    """
+    from .ensemble import ensemble_members
+
+    x = _as_inputs(X, "X")
+    if x.shape[0] == 0:
+        raise ValueError("X holds no samples")
+    was = model.training
+    model.eval()
+    try:
+        feats, prob = [], 0.0
+        for m in ensemble_members(model):
+            out = [_features_and_logits(m, x[i:i + batch_size]) for i in range(0, x.shape[0], batch_size)]
+            feats.append(torch.cat([f for f, _ in out]).numpy())
+            prob = prob + torch.cat([torch.softmax(lg, 1) for _, lg in out]).numpy()
+    finally:
+        model.train(was)
+    return np.concatenate(feats, axis=1), np.asarray(prob).argmax(1)
+
+
 def fit_transfer(
     source_model: nn.Module,
     Xs: Any,

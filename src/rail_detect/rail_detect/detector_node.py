@@ -48,6 +48,11 @@ degree_flat_models : bool
     wheel flats where the model directory has one (default true; the shipped ``*_wheel_flat.pt``
     fastener models). A vehicle without a flat wheelset never uses them. The report's evidence
     carries ``degree_flat_model`` = 1 when one was used.
+degree_transfer_choices : bool
+    Honour a stage-3 model's recorded adapt-or-not choice (default true): where ``railmon train
+    stage3`` found, by deep embedded validation without target labels, that the source stage-2
+    model reads the target vehicle better than its adaptation, that vehicle is read by the source
+    model, and the report's evidence carries ``degree_transfer_declined`` = 1.
 input_queue_depth : int
     History depth of the input subscriptions (default 200, ``rail_msgs_py.qos.DATA_DEPTH``):
     records that arrive while the node is busy wait there, and beyond it the oldest are lost.
@@ -106,6 +111,7 @@ class DetectorNode(Node):
         self.declare_parameter('degree_start_shifts_m', '')
         self.declare_parameter('degree_flat_stand_in', False)
         self.declare_parameter('degree_flat_models', True)
+        self.declare_parameter('degree_transfer_choices', True)
         self.declare_parameter('input_queue_depth', qos.DATA_DEPTH)
         from rail_detect.detector import DetectorConfig, StreamingDetector
         from rail_detect.stage1_model import Stage1Models, default_model_dir
@@ -178,9 +184,12 @@ class DetectorNode(Node):
         flat_models = self.get_parameter('degree_flat_models').value
         if not isinstance(flat_models, bool):
             raise ValueError(f"degree_flat_models must be true or false; got {flat_models!r}")
+        choices = self.get_parameter('degree_transfer_choices').value
+        if not isinstance(choices, bool):
+            raise ValueError(f"degree_transfer_choices must be true or false; got {choices!r}")
         estimator = DegreeEstimator.from_directory(  # refused at start if bad
             path or None, stage2_vehicles=vehicles or None, start_shifts_m=shifts,
-            flat_stand_in=stand_in, flat_models=flat_models)
+            flat_stand_in=stand_in, flat_models=flat_models, transfer_choices=choices)
         reference = None
         if bag:
             from rail_features.reference import reference_from_bag

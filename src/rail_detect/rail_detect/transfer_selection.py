@@ -148,7 +148,7 @@ def choose_by_dev(candidates: Mapping[str, tuple[Any, Any, Any]], **density_kwar
     """The candidate of lowest ``R_DEV`` and every candidate's reading.
 
     ``candidates``: name -> (source validation features, source validation losses, target features),
-    each in that candidate's own feature space.
+    each in that candidate's own feature space. A tie goes to the first candidate.
     """
     if not candidates:
         raise ValueError("candidates must name at least one model")

@@ -293,7 +293,7 @@ def cmd_stage2(args: argparse.Namespace) -> int | str:
 def cmd_stage3(args: argparse.Namespace) -> int | str:
     """Adapt a stage-2 model to the target vehicle; report no-transfer vs adapted on held-out target runs."""
     from rail_detect.degree_data import DegreeSpanConfig, build_degree_data, held_out_split
-    from rail_detect.degree_pipeline import evaluate_degree, stage3_metadata, transfer_degree
+    from rail_detect.degree_pipeline import evaluate_degree, stage3_metadata, transfer_choice, transfer_degree
     from rail_detect.degree_training import plot_training_history
     from rail_detect.model_store import ModelFileError, load_torch_model, model_version, save_torch_model
 
@@ -318,7 +318,7 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
         tgt = build_degree_data(args.target_data, defect, span, vehicles=[tgt_vehicle], workers=args.workers,
                                 progress=progress, gains=_gains(span, args.target_data, [tgt_vehicle], args.workers,
                                                                 progress))
-        s_tr, _ = held_out_split(src, args.test_speeds)
+        s_tr, s_te = held_out_split(src, args.test_speeds)
         t_tr, t_te = held_out_split(tgt, args.test_speeds)
         teacher, teacher_extra = _teacher(args, defect, span, tgt_vehicle)
     except (ValueError, FileNotFoundError, ModelFileError, KeyError) as exc:
@@ -342,12 +342,24 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
         print(f"pseudo-labels: {h0['pseudo_labelled']} of {int(t_tr.sum())} target runs at probability >= "
               f"{st.pseudo_threshold:g}, from {teacher_extra.get('pseudo_labels_from', args.source_model)}")
     after = evaluate_degree(model, target_test)
+    choice = {}
+    if model is not src_model:  # adapt or not, read without the target labels
+        choice = {"transfer_choice": transfer_choice(src_model, model, src.subset(s_te), tgt.subset(t_tr))}
+        c = choice["transfer_choice"]
+        if c["chosen"] is None:
+            print(f"adapt or not: not estimated ({c['skipped']})")
+        else:
+            e = c["estimates"]
+            print(f"adapt or not, by deep embedded validation on {c['n_source_val']} held-out source runs (no target "
+                  f"labels): estimated {tgt_vehicle} accuracy {100 * (1 - e['not transfer']['risk']):.2f}% without "
+                  f"transfer, {100 * (1 - e['adapted']['risk']):.2f}% adapted: chosen {c['chosen']!r}")
     metrics = {"target_test_accuracy": after["accuracy"], "no_transfer_accuracy": before,
                "macro_precision": after["macro_precision"], "macro_recall": after["macro_recall"],
                "test_speeds_kmh": list(args.test_speeds)}
     source_version = model_version(args.source_model, src_meta.training_manifest_sha256)
     save_torch_model(out, model, stage3_metadata(model, src_meta, tgt.subset(t_tr), tgt_vehicle, args.method, st,
-                                                 metrics, {"source_model": str(args.source_model), **teacher_extra},
+                                                 metrics, {"source_model": str(args.source_model), **teacher_extra,
+                                                           **choice},
                                                  source_version=source_version))
     plot_training_history(hist, out.with_name(out.name + ".history.png"), f"stage 3 {defect} {src_vehicle}->{tgt_vehicle}")
     print(f"wrote {out}: held-out {tgt_vehicle} accuracy {100 * before:.2f}% without transfer -> "
