@@ -71,6 +71,7 @@ def test_train_stage2_writes_a_seed_ensemble_and_stage3_adapts_it_to_the_other_v
     # Table 14's "not transfer": the source file the stage-3 model names, read on the same target runs,
     # equals what `train stage3` measured before adapting
     none = res["models"][m3.name]["not_transfer"]
+    assert res["models"][m3.name]["transfer_choice"] is None  # too few runs to choose: none recorded
     assert meta3.extra["source_model_version"].startswith("stage2_ca_void_CRH3@")
     assert none["model"] == m2.name and none["matched_by"] == "version" and none["n"] == 2
     assert none["accuracy"] == pytest.approx(meta3.metrics["no_transfer_accuracy"])

@@ -567,3 +567,20 @@ def test_a_model_trained_with_wheel_flats_reads_only_a_vehicle_with_a_flat_wheel
     only.mkdir()
     shutil.copy(tmp_path / flat, only / flat)
     assert DegreeEstimator.from_directory(only).choose("ca_void", "CRH3")[0].path.name == flat
+
+
+def test_the_shipped_stage3_files_carry_their_choice_and_the_paper_case_follows_it():
+    """Labels for one vehicle only: the other is read as each shipped stage-3 file's recorded choice
+    says (README_degree, "Adapt or not, without target labels")."""
+    est = DegreeEstimator.from_directory(None, stage2_vehicles=["CRH2"])
+    for m in est.models:
+        if m.stage == 3:
+            assert m.metadata.extra["transfer_choice"]["chosen"] in ("adapted", "not transfer"), m.path.name
+    expected = {"corrugation": ("stage2_corrugation_CRH2.pt", "resnet", True),
+                "ca_void": ("stage2_ca_void_CRH2.pt", "resnet", True),
+                "fastener_looseness": ("stage3_fastener_looseness_CRH2_to_CRH3.pt", "transfer", False)}
+    for defect, (name, stage, mismatch) in expected.items():
+        m, s, mm = est.select(defect, "CRH3")
+        assert (m.path.name, s, mm) == (name, stage, mismatch), defect
+    off = DegreeEstimator.from_directory(None, stage2_vehicles=["CRH2"], transfer_choices=False)
+    assert off.select("corrugation", "CRH3")[0].path.name == "stage3_corrugation_CRH2_to_CRH3.pt"

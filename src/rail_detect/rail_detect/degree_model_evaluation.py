@@ -109,9 +109,11 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
         "mean_abs_error", "mean_signed_error", "unit", "confusion", "groups", ...}}, "skipped":
         {file name: reason}}``. A model without matching runs in the dataset is listed in
         ``skipped``. Errors are in the class unit, signed as predicted minus true. A stage-3 model's
-        entry also holds its ``"method"`` and, as Table 14's "not transfer", ``"not_transfer"``: the
-        figures of the stage-2 model it was adapted from (:func:`source_model_of`), read on the same
-        inputs, starts and shifts, or ``"not_transfer_skipped"`` with the reason there is none.
+        entry also holds its ``"method"``, its recorded adapt-or-not choice ``"transfer_choice"``
+        ("adapted", "not transfer", or None where none is recorded) and, as Table 14's "not transfer",
+        ``"not_transfer"``: the figures of the stage-2 model it was adapted from
+        (:func:`source_model_of`), read on the same inputs, starts and shifts, or
+        ``"not_transfer_skipped"`` with the reason there is none.
 
     Raises
     ------
@@ -160,6 +162,7 @@ def evaluate_degree_models(dataset_dir: str | Path | Sequence[str | Path], model
                "start_shifts_m": list(shifts)}
         if m.stage == 3:
             row["method"] = meta.extra.get("method")
+            row["transfer_choice"] = (meta.extra.get("transfer_choice") or {}).get("chosen")
             source, how = source_model_of(m, est.models)
             if source is None:
                 row["not_transfer_skipped"] = how
@@ -213,8 +216,9 @@ def _paper_section(results: Mapping[str, Any]) -> list[str]:
     if stage3:
         lines += ["", "Table 14, transfer to the other vehicle without its labels (not transfer: the stage-2 "
                   "model it was adapted from, on the same runs):", "",
-                  "| Model | Defect | Transfer | n | Not transfer | Adapted | Method | source model |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| Model | Defect | Transfer | n | Not transfer | Adapted | Method | source model | recorded choice "
+                  "(DEV, no target labels) |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for name, r in stage3:
             key = f"{r['source_vehicle']}->{r['vehicle']}"
             method = str(r.get("method") or "-")
@@ -224,7 +228,7 @@ def _paper_section(results: Mapping[str, Any]) -> list[str]:
             lines.append(f"| `{name}` | {DEFECT_TITLES[r['defect']]} | {key} | {r['n']} | "
                          f"{cell(none.get('accuracy'), nested_get(PAPER, 'table14', r['defect'], key, 'none'))} | "
                          f"{cell(r['accuracy'], nested_get(PAPER, 'table14', r['defect'], key, method))} | "
-                         f"{method.upper()} | {src} |")
+                         f"{method.upper()} | {src} | {r.get('transfer_choice') or '-'} |")
     return lines
 
 
