@@ -167,6 +167,10 @@ def test_railmon_evaluate_runs_the_transfer_table_with_an_ensemble_and_keeps_its
         assert row["not_transfer"]["model"] == f"stage2_ca_void_{src}.pt" and row["not_transfer"]["matched_by"] == "version"
         assert row["accuracy"] == pytest.approx(res["table14"]["ca_void"][f"{src}->{tgt}"]["mfmm"])
         assert row["not_transfer"]["accuracy"] == pytest.approx(res["table14"]["ca_void"][f"{src}->{tgt}"]["none"])
+        # the adapt-or-not record, as railmon train stage3 writes it: 2 held-out source runs are too few
+        choice = res["transfer_choice"]["ca_void"][f"{src}->{tgt}"]
+        assert choice["chosen"] is None and choice["n_source_val"] == 2
+        assert load_torch_model(models / f"stage3_ca_void_{src}_to_{tgt}.pt")[1].extra["transfer_choice"] == choice
 
 
 def test_railmon_evaluate_runs_only_the_transfer_methods_asked_for(pair_dataset, tmp_path):

@@ -764,6 +764,7 @@ def run_degree_experiments(
          "table13": {defect: {architecture: accuracy}},           # on table13_vehicle
          "table14": {defect: {"CRH3->CRH2": {method: accuracy}, ...}},
          "confusion": {defect: {vehicle: classification_metrics of the 4-wheelset model}},
+         "transfer_choice": {defect: {"CRH3->CRH2": transfer_choice record}},  # with models_out
          "setup": {...}}
 
     The work runs in phases, most important first, over all defects: (1) 4-wheelset stage-2
@@ -892,10 +893,14 @@ def run_degree_experiments(
 
                         spath = out / f"stage2_{defect}_{src}.pt"
                         smeta = read_metadata(spath)
+                        # adapt or not, as railmon train stage3 records it (no target labels)
+                        choice = transfer_choice(models4[defect, src], mt, test_of[src], train_of[tgt])
+                        res.setdefault("transfer_choice", {}).setdefault(defect, {})[key] = choice
                         meta = stage3_metadata(mt, smeta, train_of[tgt], tgt, method, st,
                                                {"target_test_accuracy": row14[method],
                                                 "no_transfer_accuracy": row14["none"],
                                                 "test_speeds_kmh": [float(s) for s in test_speeds_kmh]},
+                                               extra={"transfer_choice": choice},
                                                source_version=model_version(spath, smeta.training_manifest_sha256))
                         save_torch_model(out / f"stage3_{defect}_{src}_to_{tgt}.pt", mt, meta)
                     save()
