@@ -139,6 +139,25 @@ def test_the_flat_wheelset_stand_in_is_off_unless_the_parameter_turns_it_on(ros,
                                           Parameter('degree_flat_models', value='yes')])
 
 
+
+def test_the_stage3_files_recorded_choices_are_honoured_unless_the_parameter_turns_them_off(ros, model_dir):
+    from rclpy.exceptions import InvalidParameterTypeException
+    from rclpy.parameter import Parameter
+
+    from rail_detect.detector_node import DetectorNode
+
+    det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir))])
+    assert det.degrees.estimator.transfer_choices is True
+    det.destroy_node()
+    det = DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
+                                            Parameter('degree_transfer_choices', value=False)])
+    assert det.degrees.estimator.transfer_choices is False
+    det.destroy_node()
+    with pytest.raises(InvalidParameterTypeException, match="degree_transfer_choices"):
+        DetectorNode(parameter_overrides=[Parameter('model_path', value=str(model_dir)),
+                                          Parameter('degree_transfer_choices', value='no')])
+
+
 def test_a_wheelset_reading_its_vehicle_is_a_vehicle_warning(ros, model_dir):
     """Wheelset 4 votes CA in every cell, the others normal (a flat wheel's bogie partner): the
     node's `vehicle` diagnostics warn and name it; with the background off they stay OK."""
