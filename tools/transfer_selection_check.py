@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Would deep embedded validation have chosen between each shipped stage-3 model and its source?
 
-    python tools/transfer_selection_check.py [--models DIR] [--defects ca_void ...] [--workers 2] [--C 1.0]
+    python tools/transfer_selection_check.py [--models DIR] [--defects ca_void ...] [--workers 2] [--C 0.1 1 10]
                                              [--json OUT] [--record-out DIR]
 
 For every stage-3 file of ``--models`` (default: the shipped models) and the stage-2 model it was
@@ -45,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--models", default=None, help="model directory (default: the shipped models)")
     p.add_argument("--defects", nargs="+", default=list(DATA), choices=list(DATA))
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--C", type=float, default=1.0, help="inverse L2 strength of the domain classifier")
+    p.add_argument("--C", type=float, nargs="+", default=None,
+                   help="inverse L2 strengths of the domain classifier (default: transfer_choice's, 0.1 1 10)")
     p.add_argument("--json", default=None, help="write the readings here")
     p.add_argument("--record-out", default=None, metavar="DIR",
                    help="write each stage-3 file to DIR with its choice recorded (extra.transfer_choice, as "
@@ -77,8 +78,9 @@ def main(argv: list[str] | None = None) -> int:
         sv, tv = m3.metadata.extra["source_vehicle_type"], m3.metadata.vehicle_type
         _, source_val = data(m3.defect, src, sv)
         target_train, target_test = data(m3.defect, m3, tv)
-        choice = transfer_choice(src.model, m3.model, source_val, target_train, C=args.C)
-        chosen, readings = choice["chosen"], choice["estimates"]
+        choice = transfer_choice(src.model, m3.model, source_val, target_train,
+                                 **({} if args.C is None else {"C": args.C}))
+        chosen = choice["chosen"]
         truth = {name: float(np.mean(predict_labels(model, target_test.centred().X) == target_test.y))
                  for name, model in (("not transfer", src.model), ("adapted", m3.model))}
         better = max(truth, key=truth.get) if truth["adapted"] != truth["not transfer"] else "tie"
@@ -92,15 +94,17 @@ def main(argv: list[str] | None = None) -> int:
                              replace(m3.metadata, extra={**m3.metadata.extra, "transfer_choice": choice}))
         print(f"{m3.defect:18s} {sv}->{tv}: target accuracy not transfer {100 * truth['not transfer']:6.2f} %, "
               f"adapted {100 * truth['adapted']:6.2f} % | DEV estimate "
-              + ", ".join(f"{k} {100 * (1 - v['risk']):6.2f} % (source {100 * (1 - v['source_risk']):6.2f} %, "
-                          f"ESS {v['effective_sample_size']:5.1f} of {v['n_source']})" for k, v in readings.items())
+              + " | ".join(f"C {c}: " + ", ".join(
+                  f"{k} {100 * (1 - v['risk']):6.2f} % (source {100 * (1 - v['source_risk']):6.2f} %, "
+                  f"ESS {v['effective_sample_size']:5.1f} of {v['n_source']})" for k, v in e.items())
+                  + f" -> {choice['chosen_at_C'][c]}" for c, e in choice["estimates"].items())
               + f" | chosen: {chosen}; better: {better}", flush=True)
     right = sum(r["chosen"] == r["better_on_target"] for r in rows)
     ties = sum(r["better_on_target"] == "tie" for r in rows)
     print(f"DEV named the better candidate in {right} of {len(rows) - ties} pairs ({ties} ties)")
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"C": args.C, "rows": rows}, fh, indent=1)
+            json.dump({"rows": rows}, fh, indent=1)
     return 0
 
 

@@ -322,16 +322,16 @@ def test_adapting_a_crh3_model_to_crh2_improves_crh2_accuracy_over_no_transfer(t
     src_te_data, tgt_tr_data = data["CRH3"].subset(src_te), data["CRH2"].subset(tgt_tr)
     few = transfer_choice(model, adapted, src_te_data, tgt_tr_data)
     assert few["chosen"] is None and "got 10 and 20" in few["skipped"]
-    # read anyway (min_runs 10) it estimates each candidate from its own source-side errors. Here it
+    # read anyway (min_runs 10) it estimates each candidate from its own source-side errors. At C = 1 it
     # prefers the source model (source error 0.6 against the adapted 0.7), although the adapted reads
     # CRH2 better: 10 runs cannot tell a 20-point target gain from these weights
     choice = transfer_choice(model, adapted, src_te_data, tgt_tr_data, min_runs=10)
     assert choice["n_source_val"] == 10 and choice["n_target_unlabelled"] == 20
     for name, m in (("adapted", adapted), ("not transfer", model)):
-        e = choice["estimates"][name]
+        e = choice["estimates"]["1"][name]
         assert e["source_risk"] == pytest.approx(1 - evaluate_degree(m, src_te_data)["accuracy"])
         assert 0 < e["effective_sample_size"] <= 10
-    assert choice["chosen"] == min(choice["estimates"], key=lambda k: choice["estimates"][k]["risk"])
+    assert choice["chosen_at_C"]["1"] == "not transfer"
 
 
 
@@ -345,14 +345,22 @@ def test_transfer_choice_reads_each_candidate_in_its_own_features_and_records_th
     target = replace(target, X=target.X * 3.0 + 1.0)  # another vehicle: its inputs elsewhere
     choice = transfer_choice(source, adapted, val, target)
     assert json.loads(json.dumps(choice)) == choice  # kept in the model file's metadata
-    assert (choice["n_source_val"], choice["n_target_unlabelled"], choice["C"]) == (60, 80, 1.0)
-    for name, m in (("adapted", adapted), ("not transfer", source)):
-        e = choice["estimates"][name]
-        assert e["source_risk"] == pytest.approx(1 - evaluate_degree(m, val)["accuracy"])
-        assert 0 < e["effective_sample_size"] <= 60 and e["n_target"] == 80
-    assert choice["chosen"] == min(choice["estimates"], key=lambda k: choice["estimates"][k]["risk"])
+    assert (choice["n_source_val"], choice["n_target_unlabelled"], choice["C"]) == (60, 80, [0.1, 1.0, 10.0])
+    for c, est in choice["estimates"].items():
+        for name, m in (("adapted", adapted), ("not transfer", source)):
+            e = est[name]
+            assert e["source_risk"] == pytest.approx(1 - evaluate_degree(m, val)["accuracy"])
+            assert 0 < e["effective_sample_size"] <= 60 and e["n_target"] == 80
+        assert choice["chosen_at_C"][c] == min(est, key=lambda k: est[k]["risk"])
+    # the source model only where it wins at every C
+    unanimous = all(v == "not transfer" for v in choice["chosen_at_C"].values())
+    assert choice["chosen"] == ("not transfer" if unanimous else "adapted")
+    one = transfer_choice(source, adapted, val, target, C=[1.0])
+    assert one["chosen"] == one["chosen_at_C"]["1"] and one["estimates"]["1"] == choice["estimates"]["1"]
     # the same model twice: a tie, which keeps the adapted one
     assert transfer_choice(source, source, val, target)["chosen"] == "adapted"
+    with pytest.raises(ValueError, match="C must be one or more finite numbers > 0"):
+        transfer_choice(source, adapted, val, target, C=[1.0, 0.0])
 
 
 def test_confusion_errors_by_hand():

@@ -71,6 +71,8 @@ __all__ = [
 #: default: on 10 source runs of a generated pair it chose the model that read the target worse
 #: (tests/rail_detect/test_degree_pipeline.py); the shipped pairs have 160-252.
 MIN_CHOICE_RUNS = 50
+#: Regularisations of the domain classifier :func:`transfer_choice` reads at (scikit-learn's ``C``).
+CHOICE_C = (0.1, 1.0, 10.0)
 #: Table-13 models: the proposed network and the four comparison models.
 ARCHITECTURES = ("proposed", "cnn", "resnet", "rnn", "lstm")
 #: Table-14 methods -> (k1 MMD, k2 CORAL, k3 MOM); "none" evaluates the source model as is.
@@ -474,7 +476,7 @@ def transfer_degree(source_model: nn.Module, source: DegreeData, target_unlabell
 
 
 def transfer_choice(source_model: nn.Module, adapted_model: nn.Module, source_val: DegreeData,
-                    target_unlabelled: DegreeData, C: float = 1.0, seed: int = 0,
+                    target_unlabelled: DegreeData, C: Sequence[float] = CHOICE_C, seed: int = 0,
                     min_runs: int = MIN_CHOICE_RUNS) -> dict[str, Any]:
     """Adapt or not, without target labels: deep embedded validation of both candidates.
 
@@ -482,17 +484,27 @@ def transfer_choice(source_model: nn.Module, adapted_model: nn.Module, source_va
     held-out speeds); ``target_unlabelled``: the target runs stage 3 adapted on (labels not read).
     Each candidate is read at the exact starts in its own adaptation features
     (:func:`~rail_detect.degree_training.adaptation_features`) with the 0-1 loss, so ``1 - risk``
-    estimates its target accuracy (:mod:`rail_detect.transfer_selection`). Returns the
-    JSON-serialisable record that stage-3 metadata keep as ``extra.transfer_choice``:
-    ``{"method", "chosen": "adapted" | "not transfer", "estimates": {candidate: DevEstimate fields},
-    "C", "n_source_val", "n_target_unlabelled"}``; a tie keeps the adapted model. With fewer than
-    ``min_runs`` runs on either side nothing is estimated: ``chosen`` is None and ``skipped`` says why.
+    estimates its target accuracy (:mod:`rail_detect.transfer_selection`), once for each
+    regularisation ``C`` of the domain classifier. The source model ("not transfer") is chosen only
+    where it has the lower risk at every ``C``; any disagreement (or a tie) keeps the adapted model,
+    since one ``C`` alone flipped 3 of the 8 shipped files' choices between 0.1 and 1 (README_degree,
+    "Adapt or not, without target labels").
+
+    Returns the JSON-serialisable record that stage-3 metadata keep as ``extra.transfer_choice``:
+    ``{"method", "chosen": "adapted" | "not transfer", "C": [...], "chosen_at_C": {C: candidate},
+    "estimates": {C: {candidate: DevEstimate fields}}, "n_source_val", "n_target_unlabelled"}`` (``C``
+    keys as ``f"{C:g}"``). With fewer than ``min_runs`` runs on either side nothing is estimated:
+    ``chosen`` is None and ``skipped`` says why.
     """
     from .transfer_selection import choose_by_dev
 
+    cs = [float(c) for c in np.atleast_1d(np.asarray(C, dtype=float))]
+    if not cs or not all(math.isfinite(c) and c > 0 for c in cs):
+        raise ValueError(f"C must be one or more finite numbers > 0; got {C!r}")
     record: dict[str, Any] = {
-        "method": "deep embedded validation (You et al. 2019), 0-1 loss, cross-fitted logistic domain classifier",
-        "C": float(C), "n_source_val": len(source_val), "n_target_unlabelled": len(target_unlabelled)}
+        "method": "deep embedded validation (You et al. 2019), 0-1 loss, cross-fitted logistic domain "
+                  "classifier; not transfer only where it wins at every C",
+        "C": cs, "n_source_val": len(source_val), "n_target_unlabelled": len(target_unlabelled)}
     if min(len(source_val), len(target_unlabelled)) < min_runs:
         return {**record, "chosen": None, "skipped": f"needs >= {min_runs} labelled source runs and "
                 f"unlabelled target runs; got {len(source_val)} and {len(target_unlabelled)}"}
@@ -502,8 +514,12 @@ def transfer_choice(source_model: nn.Module, adapted_model: nn.Module, source_va
     for name, model in (("adapted", adapted_model), ("not transfer", source_model)):  # ties: the first
         fs, pred = adaptation_features(model, xs)
         cands[name] = (fs, (pred != source_val.y).astype(float), adaptation_features(model, xt)[0])
-    chosen, est = choose_by_dev(cands, C=C, seed=seed)
-    return {**record, "chosen": chosen, "estimates": {k: v.to_dict() for k, v in est.items()}}
+    at, est = {}, {}
+    for c in cs:
+        at[f"{c:g}"], e = choose_by_dev(cands, C=c, seed=seed)
+        est[f"{c:g}"] = {k: v.to_dict() for k, v in e.items()}
+    chosen = "not transfer" if all(v == "not transfer" for v in at.values()) else "adapted"
+    return {**record, "chosen": chosen, "chosen_at_C": at, "estimates": est}
 
 
 def _gain_extra(data: DegreeData, vehicle: str) -> dict[str, Any]:

@@ -349,10 +349,11 @@ def cmd_stage3(args: argparse.Namespace) -> int | str:
         if c["chosen"] is None:
             print(f"adapt or not: not estimated ({c['skipped']})")
         else:
-            e = c["estimates"]
+            at = "; ".join(f"C {k}: {100 * (1 - e['not transfer']['risk']):.2f}% without transfer, "
+                           f"{100 * (1 - e['adapted']['risk']):.2f}% adapted" for k, e in c["estimates"].items())
             print(f"adapt or not, by deep embedded validation on {c['n_source_val']} held-out source runs (no target "
-                  f"labels): estimated {tgt_vehicle} accuracy {100 * (1 - e['not transfer']['risk']):.2f}% without "
-                  f"transfer, {100 * (1 - e['adapted']['risk']):.2f}% adapted: chosen {c['chosen']!r}")
+                  f"labels), estimated {tgt_vehicle} accuracy at each C of the domain classifier: {at}; "
+                  f"chosen {c['chosen']!r} (not transfer only where it wins at every C)")
     metrics = {"target_test_accuracy": after["accuracy"], "no_transfer_accuracy": before,
                "macro_precision": after["macro_precision"], "macro_recall": after["macro_recall"],
                "test_speeds_kmh": list(args.test_speeds)}
