@@ -36,6 +36,13 @@ def test_the_control_variate_is_exact_for_a_constant_loss_and_lowers_the_spread(
     w = density_ratio(zs, zt)
     assert dev_risk(np.full(len(w), 0.3), w).risk == pytest.approx(0.3, abs=1e-12)
     assert dev_risk(np.r_[0.0, 1.0, 1.0, 0.0], np.ones(4)).risk == pytest.approx(0.5)  # no shift: the mean
+    # degenerate weights can push the control variate out of the losses' range: the risk is clipped to it
+    wv = np.r_[0.5, 0.1, 0.1, 0.1]  # mean 0.2, where E_s[w] = 1
+    e = dev_risk(np.r_[1.0, 0.0, 0.0, 0.0], wv)
+    wl = wv * np.r_[1.0, 0, 0, 0]
+    eta = -np.cov(wl, wv)[0, 1] / np.var(wv, ddof=1)  # -1.25
+    assert e.raw_risk == pytest.approx(wl.mean() + eta * wv.mean() - eta) == pytest.approx(1.125)
+    assert e.risk == 1.0
     plain, dev = [], []
     for s in range(20):
         zs, zt = _domains(500, 100 + s)

@@ -32,7 +32,11 @@ class DevEstimate:
     Attributes
     ----------
     risk : float
-        ``R_DEV``, the control-variate estimate of the target risk (for the 0-1 loss, the error rate).
+        ``R_DEV``, the control-variate estimate of the target risk (for the 0-1 loss, the error rate),
+        clipped to the range of the losses: a weighted mean of them cannot leave it, but the control
+        variate can when the weights degenerate (a domain classifier that separates the domains).
+    raw_risk : float
+        ``R_DEV`` before the clip; outside the losses' range it says the estimate is unreliable.
     weighted_risk : float
         ``mean(w L)``, the plain importance-weighted estimate.
     source_risk : float
@@ -47,6 +51,7 @@ class DevEstimate:
     """
 
     risk: float
+    raw_risk: float
     weighted_risk: float
     source_risk: float
     eta: float
@@ -128,7 +133,8 @@ def dev_risk(losses: Any, weights: Any, n_target: int = 0) -> DevEstimate:
     var = np.var(w, ddof=1)
     eta = 0.0 if var <= 0 else -float(np.cov(wl, w, ddof=1)[0, 1] / var)
     ess = float(w.sum() ** 2 / (w @ w)) if w.any() else 0.0
-    return DevEstimate(risk=float(wl.mean() + eta * w.mean() - eta), weighted_risk=float(wl.mean()),
+    raw = float(wl.mean() + eta * w.mean() - eta)
+    return DevEstimate(risk=float(np.clip(raw, L.min(), L.max())), raw_risk=raw, weighted_risk=float(wl.mean()),
                        source_risk=float(L.mean()), eta=eta, effective_sample_size=ess,
                        n_source=int(L.size), n_target=int(n_target))
 
