@@ -127,7 +127,11 @@ def add_stage2_parser(verbs: Any) -> None:
 
 def add_stage3_parser(verbs: Any) -> None:
     """Register ``stage3`` under ``railmon train``."""
-    p = verbs.add_parser("stage3", help="Adapt a stage-2 model to another vehicle type without labels (MFMM, §5.3)")
+    p = verbs.add_parser("stage3", help="Adapt a stage-2 model to another vehicle type without labels (MFMM, §5.3)",
+                         description="Adapt a stage-2 model to another vehicle type without its labels (MFMM, "
+                                     "seed 000 §5.3), then record whether to use the adaptation at all: deep "
+                                     "embedded validation on the source's held-out runs and the target's unlabelled "
+                                     "runs (extra.transfer_choice; the detector node follows it).")
     p.add_argument("--source-model", required=True, help="stage-2 model file")
     p.add_argument("--target-data", required=True, nargs="+", metavar="DIR",
                    help="dataset(s) with the target vehicle's runs")
