@@ -68,8 +68,8 @@ __all__ = [
 ]
 
 #: Fewest labelled source runs and unlabelled target runs :func:`transfer_choice` estimates from by
-#: default: on 10 source runs of a generated pair it chose the model that read the target worse
-#: (tests/rail_detect/test_degree_pipeline.py); the shipped pairs have 160-252.
+#: default: on 10 source runs of a generated pair it preferred, at C = 1, the model that read the
+#: target worse (tests/rail_detect/test_degree_pipeline.py); the shipped pairs have 160-252.
 MIN_CHOICE_RUNS = 50
 #: Regularisations of the domain classifier :func:`transfer_choice` reads at (scikit-learn's ``C``).
 CHOICE_C = (0.1, 1.0, 10.0)
